@@ -87,11 +87,14 @@ class Target:
     box: Box
     v_tol: float = 0.1
 
-    def contains(self, x: np.ndarray) -> bool:
+    def contains(self, x: np.ndarray, tol: float = 1e-9) -> bool:
+        """x (4,) in Xt; `tol` absorbs round-off (a braking step lands on 0.1 + 1e-17)."""
+        b = self.box
         return (
-            self.box.contains(float(x[0]), float(x[2]))
-            and abs(float(x[1])) <= self.v_tol
-            and abs(float(x[3])) <= self.v_tol
+            b.x_lo - tol <= x[0] <= b.x_hi + tol
+            and b.y_lo - tol <= x[2] <= b.y_hi + tol
+            and abs(x[1]) <= self.v_tol + tol
+            and abs(x[3]) <= self.v_tol + tol
         )
 
 
