@@ -1,0 +1,5 @@
+import sys
+
+from ras_mav.cli.main import main
+
+sys.exit(main())

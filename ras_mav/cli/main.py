@@ -1,0 +1,54 @@
+"""`ras-mav SUBCOMMAND ...`: exit 0 success, 1 the spec or the flight failed, 2 bad input.
+
+Each subcommand module has `add_parser(subparsers)` and `run(args) -> int`; errors of the
+RasMavError family become one line on stderr and exit 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ras_mav import __version__
+from ras_mav.errors import RasMavError
+
+SUBCOMMANDS = ("plan", "verify", "compile", "sitl", "fly", "analyze", "replay")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's usage errors: one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="ras-mav", description="Plan, fly and record reach-avoid-stay "
+                     "missions over MAVLink.")
+    parser.add_argument("--version", action="version", version=f"ras-mav {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=_Parser)
+    for name in SUBCOMMANDS:
+        module = importlib.import_module(f"ras_mav.cli.{name}")
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "sitl":  # the SITL owns its own options (python -m sim)
+        from sim.cli import main as sitl_main
+
+        return sitl_main(argv[1:])
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.run(args))
+    except RasMavError as exc:
+        print(f"ras-mav {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print(f"ras-mav {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,347 @@
+"""Mission files (TOML) -> a Mission value, every key checked, defaults where sensible.
+
+A bad file raises MissionError naming the file, the key path, what was expected and what
+was found (DESIGN.md §3). Layout, with defaults:
+
+    name = "paper"                      # default: the file's stem
+    [dynamics]  tau_s = 0.1, u_max = 1.0, v_max = 1.0
+    [field]     x = [0, 5], y = [0, 5]
+    [[unsafe]]  x = [lo, hi], y = [lo, hi]        (any number, also none)
+    [target]    x = [4, 5], y = [4, 5], v_tol = 0.1
+    [start]     x, y (required), vx = 0, vy = 0
+    [avoid]     strength = "continuous" | "sample", margin = 0.0
+    [planner]   name, seed = 0, time_limit_s, and the planner's own parameters
+    [frame]     m_per_unit = 1, origin_ned_m = [0, 0], x_axis = "east", y_axis = "north",
+                alt_m = 2, rate_hz = 50
+    [flight]    stay_s = 5, speed = 1, land = true, track_error_max_m = 1.0
+    [flight.disturbances]  wind_ne_mps2 = [0, 0], gust_mps2 = 0, noise_pos_m = 0,
+                noise_vel_mps = 0, lag_s = 0, seed = 0
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ras_mav.errors import MissionError
+from ras_mav.frames import AXES, FieldFrame
+from ras_mav.model import AvoidStrength, Box, DoubleIntegrator, Problem, Target
+from ras_mav.planning import registry
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    name: str
+    params: Any  # the planner's params dataclass
+    seed: int = 0
+    time_limit_s: float | None = None
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """Seeded disturbances for the SITL, in vehicle units (NED, metres, seconds)."""
+
+    wind_ne_mps2: tuple[float, float] = (0.0, 0.0)
+    gust_mps2: float = 0.0
+    noise_pos_m: float = 0.0
+    noise_vel_mps: float = 0.0
+    lag_s: float = 0.0
+    seed: int = 0
+
+    @property
+    def any(self) -> bool:
+        return any([*self.wind_ne_mps2, self.gust_mps2, self.noise_pos_m, self.noise_vel_mps,
+                    self.lag_s])
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    stay_s: float = 5.0  # hold in the target after the plan ends
+    speed: float = 1.0  # SITL speed factor
+    land: bool = True  # land and disarm after the stay (else hold)
+    track_error_max_m: float = 1.0  # abort to a hold beyond this tracking error
+    disturbances: Disturbances = field(default_factory=Disturbances)
+
+
+@dataclass(frozen=True)
+class Mission:
+    name: str
+    problem: Problem
+    planner: PlannerConfig
+    frame: FieldFrame
+    flight: FlightConfig
+    path: Path | None = None
+    text: str = ""  # the file as read, for the flight log's attachment
+
+
+def load_mission(path: str | Path) -> Mission:
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError(src, "(file)", "an existing mission file", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionError(src, "(file)", "a readable UTF-8 TOML file", str(exc)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MissionError(src, "(syntax)", "valid TOML", str(exc)) from None
+    return parse_mission(data, src, text, path)
+
+
+def parse_mission(
+    data: dict[str, Any], src: str = "<mission>", text: str = "", path: Path | None = None
+) -> Mission:
+    r = _Reader(src)
+    r.known(data, "", {"name", "description", "dynamics", "field", "unsafe", "target", "start",
+                       "avoid", "planner", "frame", "flight"})
+    name = r.string(data, "name", default=path.stem if path else "mission")
+    r.string(data, "description", default="")
+
+    dyn_t = r.table(data, "dynamics")
+    r.known(dyn_t, "dynamics", {"tau_s", "u_max", "v_max"})
+    dyn = DoubleIntegrator(
+        tau_s=r.positive(dyn_t, "dynamics.tau_s", 0.1),
+        u_max=r.positive(dyn_t, "dynamics.u_max", 1.0),
+        v_max=r.positive(dyn_t, "dynamics.v_max", 1.0),
+    )
+    field_t = r.table(data, "field")
+    r.known(field_t, "field", {"x", "y"})
+    field_box = Box(*r.interval(field_t, "field.x", (0.0, 5.0)),
+                    *r.interval(field_t, "field.y", (0.0, 5.0)))
+
+    unsafe_raw = data.get("unsafe", [])
+    if not isinstance(unsafe_raw, list):
+        raise MissionError(src, "unsafe", "an array of tables [[unsafe]]", unsafe_raw)
+    unsafe = []
+    for i, item in enumerate(unsafe_raw):
+        key = f"unsafe[{i}]"
+        if not isinstance(item, dict):
+            raise MissionError(src, key, "a table with x and y", item)
+        r.known(item, key, {"x", "y", "name"})
+        box = Box(*r.interval(item, f"{key}.x"), *r.interval(item, f"{key}.y"))
+        unsafe.append(box)
+
+    tgt_t = r.table(data, "target")
+    r.known(tgt_t, "target", {"x", "y", "v_tol"})
+    tbox = Box(*r.interval(tgt_t, "target.x", (4.0, 5.0)), *r.interval(tgt_t, "target.y",
+                                                                        (4.0, 5.0)))
+    r.inside(tbox, field_box, "target")
+    target = Target(tbox, r.positive(tgt_t, "target.v_tol", 0.1))
+
+    start_t = r.table(data, "start", required=True)
+    r.known(start_t, "start", {"x", "y", "vx", "vy"})
+    x0 = np.array([r.number(start_t, "start.x"), r.number(start_t, "start.vx", 0.0),
+                   r.number(start_t, "start.y"), r.number(start_t, "start.vy", 0.0)])
+    if not (field_box.x_lo <= x0[0] <= field_box.x_hi and field_box.y_lo <= x0[2] <= field_box.y_hi):
+        raise MissionError(src, "start", f"a position inside the field {list(field_box.bounds)}",
+                           [x0[0], x0[2]])
+    for axis, v in (("vx", x0[1]), ("vy", x0[3])):
+        if abs(v) > dyn.v_max:
+            raise MissionError(src, f"start.{axis}", f"|v| <= v_max = {dyn.v_max}", v)
+    for i, box in enumerate(unsafe):
+        if box.contains(x0[0], x0[2]):
+            raise MissionError(src, "start", f"a position outside unsafe[{i}] {list(box.bounds)}",
+                               [x0[0], x0[2]])
+
+    avoid_t = r.table(data, "avoid")
+    r.known(avoid_t, "avoid", {"strength", "margin"})
+    strength = r.choice(avoid_t, "avoid.strength", [s.value for s in AvoidStrength],
+                        "continuous")
+    margin = r.number(avoid_t, "avoid.margin", 0.0)
+    if margin < 0:
+        raise MissionError(src, "avoid.margin", "a number >= 0", margin)
+    problem = Problem(dyn, field_box, tuple(unsafe), target, x0, AvoidStrength(strength), margin)
+
+    return Mission(
+        name=name,
+        problem=problem,
+        planner=_planner(r, r.table(data, "planner")),
+        frame=_frame(r, data),
+        flight=_flight(r, r.table(data, "flight")),
+        path=path,
+        text=text,
+    )
+
+
+def _planner(r: _Reader, t: dict[str, Any]) -> PlannerConfig:
+    name = r.choice(t, "planner.name", registry.names(), registry.DEFAULT_PLANNER)
+    seed = r.integer(t, "planner.seed", 0)
+    limit = t.get("time_limit_s")
+    if limit is not None:
+        limit = r.positive(t, "planner.time_limit_s")
+    values = {k: v for k, v in t.items() if k not in ("name", "seed", "time_limit_s")}
+    return PlannerConfig(name, make_planner_params(name, values, r.src, "planner"), seed, limit)
+
+
+def make_planner_params(name: str, values: dict[str, Any], src: str, prefix: str) -> Any:
+    """The planner's params dataclass from a mapping; each bad key named (also for --param)."""
+    spec = registry.get(name)
+    import dataclasses
+
+    fields = {f.name: f for f in dataclasses.fields(spec.params_type)}
+    for key, value in values.items():
+        if key not in fields:
+            raise MissionError(src, f"{prefix}.{key}",
+                               f"a parameter of {name} ({', '.join(sorted(fields))})", key)
+        default = fields[key].default
+        if isinstance(default, bool) != isinstance(value, bool) or (
+            isinstance(default, int | float) and not isinstance(value, int | float)
+        ) or (isinstance(default, str) and not isinstance(value, str)) or (
+            isinstance(default, int) and not isinstance(default, bool)
+            and isinstance(value, float)
+        ):
+            raise MissionError(src, f"{prefix}.{key}", f"a {type(default).__name__}", value)
+    try:
+        return spec.make_params(values)
+    except (ValueError, TypeError) as exc:
+        key = next((k for k in values if k in str(exc)), "")
+        raise MissionError(src, f"{prefix}.{key}" if key else prefix, str(exc),
+                           values.get(key, values)) from None
+
+
+def _frame(r: _Reader, data: dict[str, Any]) -> FieldFrame:
+    explicit = "frame" in data
+    t = r.table(data, "frame")
+    r.known(t, "frame", {"m_per_unit", "origin_ned_m", "x_axis", "y_axis", "alt_m", "rate_hz"})
+    origin = t.get("origin_ned_m", [0.0, 0.0])
+    if (not isinstance(origin, list) or len(origin) != 2
+            or not all(_is_number(v) for v in origin)):
+        raise MissionError(r.src, "frame.origin_ned_m", "[north_m, east_m]", origin)
+    x_axis = r.choice(t, "frame.x_axis", list(AXES), "east")
+    y_axis = r.choice(t, "frame.y_axis", list(AXES), "north")
+    if {x_axis, y_axis} in ({"north", "south"}, {"east", "west"}) or x_axis == y_axis:
+        raise MissionError(r.src, "frame.y_axis", f"an axis perpendicular to x_axis ({x_axis})",
+                           y_axis)
+    return FieldFrame(
+        m_per_unit=r.positive(t, "frame.m_per_unit", 1.0),
+        origin_ned_m=(float(origin[0]), float(origin[1])),
+        x_axis=x_axis,
+        y_axis=y_axis,
+        alt_m=r.positive(t, "frame.alt_m", 2.0),
+        rate_hz=r.positive(t, "frame.rate_hz", 50.0),
+        explicit=explicit and {"m_per_unit", "origin_ned_m", "alt_m"} <= set(t),
+    )
+
+
+def _flight(r: _Reader, t: dict[str, Any]) -> FlightConfig:
+    r.known(t, "flight", {"stay_s", "speed", "land", "track_error_max_m", "disturbances"})
+    d = r.table(t, "disturbances", key_path="flight.disturbances")
+    r.known(d, "flight.disturbances", {"wind_ne_mps2", "gust_mps2", "noise_pos_m",
+                                       "noise_vel_mps", "lag_s", "seed"})
+    wind = d.get("wind_ne_mps2", [0.0, 0.0])
+    if not isinstance(wind, list) or len(wind) != 2 or not all(_is_number(v) for v in wind):
+        raise MissionError(r.src, "flight.disturbances.wind_ne_mps2", "[north, east] in m/s²",
+                           wind)
+    land = t.get("land", True)
+    if not isinstance(land, bool):
+        raise MissionError(r.src, "flight.land", "true or false", land)
+    return FlightConfig(
+        stay_s=r.nonneg(t, "flight.stay_s", 5.0),
+        speed=r.positive(t, "flight.speed", 1.0),
+        land=land,
+        track_error_max_m=r.positive(t, "flight.track_error_max_m", 1.0),
+        disturbances=Disturbances(
+            wind_ne_mps2=(float(wind[0]), float(wind[1])),
+            gust_mps2=r.nonneg(d, "flight.disturbances.gust_mps2", 0.0),
+            noise_pos_m=r.nonneg(d, "flight.disturbances.noise_pos_m", 0.0),
+            noise_vel_mps=r.nonneg(d, "flight.disturbances.noise_vel_mps", 0.0),
+            lag_s=r.nonneg(d, "flight.disturbances.lag_s", 0.0),
+            seed=r.integer(d, "flight.disturbances.seed", 0),
+        ),
+    )
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+class _Reader:
+    """Typed look-ups that raise MissionError with the full key path."""
+
+    def __init__(self, src: str) -> None:
+        self.src = src
+
+    def _leaf(self, key_path: str) -> str:
+        return key_path.rsplit(".", 1)[-1]
+
+    def known(self, t: dict[str, Any], where: str, keys: set[str]) -> None:
+        for k in t:
+            if k not in keys:
+                path = f"{where}.{k}" if where else k
+                raise MissionError(self.src, path, f"one of the keys {sorted(keys)}",
+                                   f"unknown key {k!r}")
+
+    def table(self, data: dict[str, Any], key: str, required: bool = False,
+              key_path: str | None = None) -> dict[str, Any]:
+        value = data.get(key)
+        if value is None:
+            if required:
+                raise MissionError(self.src, key_path or key, f"a [{key}] table", "nothing")
+            return {}
+        if not isinstance(value, dict):
+            raise MissionError(self.src, key_path or key, f"a [{key}] table", value)
+        return value
+
+    def number(self, t: dict[str, Any], key_path: str, default: float | None = None) -> float:
+        value = t.get(self._leaf(key_path), default)
+        if value is None:
+            raise MissionError(self.src, key_path, "a number", "nothing (the key is required)")
+        if not _is_number(value):
+            raise MissionError(self.src, key_path, "a finite number", value)
+        return float(value)
+
+    def positive(self, t: dict[str, Any], key_path: str, default: float | None = None) -> float:
+        value = self.number(t, key_path, default)
+        if not value > 0:
+            raise MissionError(self.src, key_path, "a number > 0", value)
+        return value
+
+    def nonneg(self, t: dict[str, Any], key_path: str, default: float) -> float:
+        value = self.number(t, key_path, default)
+        if value < 0:
+            raise MissionError(self.src, key_path, "a number >= 0", value)
+        return value
+
+    def integer(self, t: dict[str, Any], key_path: str, default: int) -> int:
+        value = t.get(self._leaf(key_path), default)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise MissionError(self.src, key_path, "a whole number >= 0", value)
+        return value
+
+    def string(self, t: dict[str, Any], key_path: str, default: str) -> str:
+        value = t.get(self._leaf(key_path), default)
+        if not isinstance(value, str):
+            raise MissionError(self.src, key_path, "a string", value)
+        return value
+
+    def choice(self, t: dict[str, Any], key_path: str, options: list[str], default: str) -> str:
+        value = t.get(self._leaf(key_path), default)
+        if value not in options:
+            raise MissionError(self.src, key_path, f"one of {options}", value)
+        return value
+
+    def interval(self, t: dict[str, Any], key_path: str,
+                 default: tuple[float, float] | None = None) -> tuple[float, float]:
+        value = t.get(self._leaf(key_path), list(default) if default else None)
+        if value is None:
+            raise MissionError(self.src, key_path, "[lo, hi]", "nothing (the key is required)")
+        if (not isinstance(value, list) or len(value) != 2
+                or not all(_is_number(v) for v in value)):
+            raise MissionError(self.src, key_path, "[lo, hi] with two finite numbers", value)
+        lo, hi = float(value[0]), float(value[1])
+        if not lo < hi:
+            raise MissionError(self.src, key_path, "lo < hi", value)
+        return lo, hi
+
+    def inside(self, box: Box, outer: Box, key_path: str) -> None:
+        if not (outer.x_lo <= box.x_lo and box.x_hi <= outer.x_hi
+                and outer.y_lo <= box.y_lo and box.y_hi <= outer.y_hi):
+            raise MissionError(self.src, key_path, f"a box inside the field {list(outer.bounds)}",
+                               list(box.bounds))
