@@ -1,0 +1,248 @@
+"""Command line: `python -m sim ...` and `ras-mav sitl ...` (which calls main(argv)).
+
+Prints one `sitl: ready ...` line once listening, then one line per event, and a final
+counters line on exit (Ctrl-C, SIGTERM or --duration). Exit 0 on a clean stop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import stat
+import sys
+import threading
+from pathlib import Path
+
+from .config import SitlConfig
+from .disturbances import DisturbanceConfig
+from .persona import PERSONAS
+from .server import SitlServer
+from .vehicle import Limits
+
+
+def _floats(n: int, what: str):
+    def parse(text: str) -> tuple[float, ...]:
+        parts = text.split(",")
+        if len(parts) != n:
+            raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers")
+        try:
+            return tuple(float(p) for p in parts)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{what}: {exc}") from None
+
+    return parse
+
+
+def _gust(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"gust: {exc}") from None
+    if len(vals) == 1:
+        vals.append(2.0)
+    if len(vals) != 2 or vals[0] < 0 or vals[1] <= 0:
+        raise argparse.ArgumentTypeError("gust: SIGMA[,TAU_S] with SIGMA >= 0, TAU_S > 0")
+    return vals[0], vals[1]
+
+
+def _hostport(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"target {text!r}: expected HOST:PORT")
+    return host, int(port)
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError("must be > 0")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sitl",
+        description="Double-integrator multicopter SITL speaking MAVLink 2 over UDP (PX4-like).",
+    )
+    p.add_argument("--autopilot", choices=sorted(PERSONAS), default="px4")
+    p.add_argument("--speed", type=_positive, default=1.0, help="vehicle clock speed factor")
+    p.add_argument("--instance", type=int, default=0, help="added to all default ports")
+    p.add_argument(
+        "--start",
+        type=_floats(3, "start"),
+        default=(0.0, 0.0, 0.0),
+        metavar="N,E,D",
+        help="start position, m, local NED (D<0 is airborne)",
+    )
+    p.add_argument(
+        "--home",
+        type=_floats(3, "home"),
+        default=None,
+        metavar="LAT,LON,ALT",
+        help="home latitude, longitude (deg) and altitude AMSL (m)",
+    )
+    p.add_argument(
+        "--target",
+        type=_hostport,
+        action="append",
+        default=None,
+        metavar="HOST:PORT",
+        help="send to (repeatable); default :14540 and :14550",
+    )
+    p.add_argument(
+        "--listen",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="local UDP port (default 14580+instance, 0 = ephemeral)",
+    )
+    p.add_argument("--bind", default="127.0.0.1", metavar="HOST", help="local bind address")
+    p.add_argument(
+        "--wind",
+        type=_floats(2, "wind"),
+        default=(0.0, 0.0),
+        metavar="N,E",
+        help="constant disturbance acceleration, m/s^2",
+    )
+    p.add_argument(
+        "--gust",
+        type=_gust,
+        default=(0.0, 2.0),
+        metavar="SIGMA[,TAU_S]",
+        help="gust acceleration std (m/s^2) and correlation time (s)",
+    )
+    p.add_argument("--noise-pos", type=float, default=0.0, metavar="M")
+    p.add_argument("--noise-vel", type=float, default=0.0, metavar="MPS")
+    p.add_argument("--lag-s", type=float, default=0.0, metavar="S", help="actuator lag tau")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--signing-key", default=None, metavar="HEX64")
+    p.add_argument("--signing-key-file", type=Path, default=None, metavar="PATH")
+    p.add_argument("--accel-max", type=_positive, default=1.0, help="horizontal, m/s^2 per axis")
+    p.add_argument("--speed-max", type=_positive, default=1.0, help="horizontal, m/s per axis")
+    p.add_argument("--physics-hz", type=float, default=250.0)
+    p.add_argument(
+        "--duration",
+        type=_positive,
+        default=None,
+        metavar="S",
+        help="stop after S seconds of wall time",
+    )
+    p.add_argument(
+        "--truth-csv",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="true state at 50 Hz vehicle time",
+    )
+    return p
+
+
+class KeyFileError(ValueError):
+    pass
+
+
+def _parse_key(text: str) -> bytes:
+    text = text.strip()
+    if len(text) != 64:
+        raise KeyFileError("signing key must be 64 hex digits (32 bytes)")
+    try:
+        return bytes.fromhex(text)
+    except ValueError:
+        raise KeyFileError("signing key must be 64 hex digits (32 bytes)") from None
+
+
+def _load_key(args: argparse.Namespace) -> bytes | None:
+    if args.signing_key is not None and args.signing_key_file is not None:
+        raise KeyFileError("give --signing-key or --signing-key-file, not both")
+    if args.signing_key is not None:
+        return _parse_key(args.signing_key)
+    if args.signing_key_file is None:
+        return None
+    path: Path = args.signing_key_file
+    try:
+        mode = path.stat().st_mode
+    except OSError as exc:
+        raise KeyFileError(f"signing key file: {exc.strerror}") from None
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise KeyFileError(
+            f"signing key file {path} must not be group/world accessible (chmod 600)"
+        )
+    data = path.read_bytes()
+    if len(data) == 32:
+        return data
+    return _parse_key(data.decode("ascii", "replace"))
+
+
+def config_from_args(args: argparse.Namespace) -> SitlConfig:
+    limits = Limits(accel_max_xy_mps2=args.accel_max, speed_max_xy_mps=args.speed_max)
+    dist = DisturbanceConfig(
+        wind_ne_mps2=tuple(args.wind),
+        gust_sigma_mps2=args.gust[0],
+        gust_tau_s=args.gust[1],
+        noise_pos_m=args.noise_pos,
+        noise_vel_mps=args.noise_vel,
+        lag_s=args.lag_s,
+        seed=args.seed,
+    )
+    cfg = SitlConfig(
+        autopilot=args.autopilot,
+        speed=args.speed,
+        instance=args.instance,
+        start_ned_m=tuple(args.start),
+        targets=args.target,
+        listen_port=args.listen,
+        bind_host=args.bind,
+        limits=limits,
+        disturbances=dist,
+        signing_key=_load_key(args),
+        physics_hz=args.physics_hz,
+        truth_csv=args.truth_csv,
+        duration_s=args.duration,
+    )
+    if args.home is not None:
+        cfg.home_lat_deg, cfg.home_lon_deg, cfg.home_alt_m = args.home
+    return cfg
+
+
+def _say(line: str) -> None:
+    print(line, flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the SITL until Ctrl-C, SIGTERM or --duration; 0 on a clean stop."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+    except KeyFileError as exc:
+        print(f"sitl: error: {exc}", file=sys.stderr)
+        return 2
+    cfg.on_event = _say
+    try:
+        server = SitlServer(cfg)
+    except OSError as exc:
+        print(
+            f"sitl: error: cannot bind {cfg.bind_host}:{cfg.resolved_listen_port()}: "
+            f"{exc.strerror}",
+            file=sys.stderr,
+        )
+        return 1
+    stop = threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        server.start()
+        _say(server.ready_line())
+        while not stop.is_set() and server._thread is not None and server._thread.is_alive():
+            stop.wait(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+        _say(server.counters_line())
+        sys.stdout.flush()
+    return 0

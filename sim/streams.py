@@ -1,0 +1,173 @@
+"""Telemetry: which messages are streamed at what rate, and how each one is built.
+
+Rates are in vehicle time, so at speed S a 30 Hz stream arrives at 30*S Hz of wall time
+(as in PX4 SITL with a speed factor). SET_MESSAGE_INTERVAL changes them at run time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from .autopilot import FlightController
+from .disturbances import Disturbances
+from .persona import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED
+
+EARTH_RADIUS_M = 6378137.0
+GRAVITY_MPS2 = 9.80665
+
+DEFAULT_RATES_HZ: dict[int, float] = {
+    mav2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mav2.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
+    mav2.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+    mav2.MAVLINK_MSG_ID_ATTITUDE: 20.0,
+    mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+    mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    mav2.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+    mav2.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    mav2.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+}
+ON_REQUEST = (mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)
+
+_SENSORS = (
+    mav2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mav2.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mav2.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mav2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mav2.MAV_SYS_STATUS_SENSOR_GPS
+    | mav2.MAV_SYS_STATUS_AHRS
+    | mav2.MAV_SYS_STATUS_PREARM_CHECK
+)
+_CAPABILITIES = (
+    mav2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mav2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mav2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mav2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
+
+
+class StreamSchedule:
+    """Per-message intervals in vehicle seconds and their next due times."""
+
+    def __init__(self) -> None:
+        self._interval_s = {mid: 1.0 / hz for mid, hz in DEFAULT_RATES_HZ.items()}
+        self._next_s = dict.fromkeys(self._interval_s, 0.0)
+
+    def can_build(self, msgid: int) -> bool:
+        return msgid in DEFAULT_RATES_HZ or msgid in ON_REQUEST
+
+    def set_interval_us(self, msgid: int, interval_us: float, t_s: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, else microseconds."""
+        if msgid not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
+            return False
+        if interval_us < 0:
+            self._interval_s.pop(msgid, None)
+            self._next_s.pop(msgid, None)
+            return True
+        if interval_us == 0:
+            interval_s = 1.0 / DEFAULT_RATES_HZ[msgid]
+        else:
+            interval_s = max(interval_us * 1e-6, 1e-3)
+        self._interval_s[msgid] = interval_s
+        self._next_s[msgid] = t_s
+        return True
+
+    def interval_us(self, msgid: int) -> int:
+        iv = self._interval_s.get(msgid)
+        return -1 if iv is None else int(round(iv * 1e6))
+
+    def due(self, t_s: float) -> list[int]:
+        out = []
+        for mid, nxt in self._next_s.items():
+            if t_s >= nxt:
+                out.append(mid)
+                iv = self._interval_s[mid]
+                # keep the phase; skip ahead rather than burst after a stall
+                self._next_s[mid] = nxt + iv if t_s - nxt < iv else t_s + iv
+        return out
+
+
+class MessageFactory:
+    """Builds telemetry messages from the vehicle's (measured) state."""
+
+    def __init__(
+        self,
+        mav: mav2.MAVLink,
+        fc: FlightController,
+        disturbances: Disturbances,
+        home: tuple[float, float, float],
+    ) -> None:
+        self.mav = mav
+        self.fc = fc
+        self.dist = disturbances
+        self.home_lat_deg, self.home_lon_deg, self.home_alt_m = home
+
+    def heartbeat(self) -> mav2.MAVLink_message:
+        fc = self.fc
+        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if fc.armed else 0)
+        state = mav2.MAV_STATE_ACTIVE if fc.armed else mav2.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(
+            mav2.MAV_TYPE_QUADROTOR, fc.persona.autopilot, base, fc.mode.custom_mode, state
+        )
+
+    def _latlon(self, pos_ned_m: np.ndarray) -> tuple[int, int, int]:
+        lat0 = math.radians(self.home_lat_deg)
+        lat = self.home_lat_deg + math.degrees(pos_ned_m[0] / EARTH_RADIUS_M)
+        lon = self.home_lon_deg + math.degrees(pos_ned_m[1] / (EARTH_RADIUS_M * math.cos(lat0)))
+        alt_mm = int(round((self.home_alt_m - pos_ned_m[2]) * 1000.0))
+        return int(round(lat * 1e7)), int(round(lon * 1e7)), alt_mm
+
+    def build(self, msgid: int, t_s: float) -> mav2.MAVLink_message | None:
+        """One message of type ``msgid`` at vehicle time ``t_s``, or None if not buildable."""
+        fc, veh = self.fc, self.fc.vehicle
+        ms = int(t_s * 1000.0) & 0xFFFFFFFF
+        m = self.mav
+        if msgid == mav2.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat()
+        if msgid == mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            p, v = self.dist.measure(veh.pos_ned_m, veh.vel_ned_mps)
+            return m.local_position_ned_encode(ms, *map(float, p), *map(float, v))
+        if msgid == mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            p, v = self.dist.measure(veh.pos_ned_m, veh.vel_ned_mps)
+            lat, lon, alt = self._latlon(p)
+            rel = int(round(-p[2] * 1000.0))
+            vc = [int(round(x * 100.0)) for x in v]
+            return m.global_position_int_encode(ms, lat, lon, alt, rel, *vc, 0)
+        if msgid == mav2.MAVLINK_MSG_ID_ATTITUDE:
+            a = veh.acc_ned_mps2
+            roll = math.atan2(float(a[1]), GRAVITY_MPS2)
+            pitch = math.atan2(-float(a[0]), GRAVITY_MPS2)
+            return m.attitude_encode(ms, roll, pitch, 0.0, 0.0, 0.0, 0.0)
+        if msgid == mav2.MAVLINK_MSG_ID_GPS_RAW_INT:
+            lat, lon, alt = self._latlon(veh.pos_ned_m)
+            gs = int(round(float(np.linalg.norm(veh.vel_ned_mps[:2])) * 100.0))
+            return m.gps_raw_int_encode(int(t_s * 1e6), 3, lat, lon, alt, 80, 120, gs, 0, 12)
+        if msgid == mav2.MAVLINK_MSG_ID_SYS_STATUS:
+            return m.sys_status_encode(
+                _SENSORS, _SENSORS, _SENSORS, 200, 16200, -1, 100, 0, 0, 0, 0, 0, 0
+            )
+        if msgid == mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return m.extended_sys_state_encode(mav2.MAV_VTOL_STATE_UNDEFINED, fc.landed_state)
+        if msgid == mav2.MAVLINK_MSG_ID_HOME_POSITION:
+            lat, lon, alt = self._latlon(np.zeros(3))
+            return m.home_position_encode(
+                lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(t_s * 1e6)
+            )
+        if msgid == mav2.MAVLINK_MSG_ID_VFR_HUD:
+            gs = float(np.linalg.norm(veh.vel_ned_mps[:2]))
+            thr = 0 if not fc.armed else 50
+            return m.vfr_hud_encode(
+                gs, gs, 0, thr, float(-veh.pos_ned_m[2]), float(-veh.vel_ned_mps[2])
+            )
+        if msgid == mav2.MAVLINK_MSG_ID_BATTERY_STATUS:
+            cells = [4050] * 4 + [65535] * 6
+            return m.battery_status_encode(0, 0, 0, 2500, cells, -1, -1, -1, 100)
+        if msgid == mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            version = (1 << 24) | (15 << 16) | 255
+            return m.autopilot_version_encode(
+                _CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x5349544C
+            )
+        return None

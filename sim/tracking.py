@@ -1,0 +1,126 @@
+"""Setpoints and the inner loop that tracks them.
+
+A SET_POSITION_TARGET_LOCAL_NED type_mask is decoded per axis (PX4 honours the bits per
+axis): position, velocity and acceleration feed-forward may be combined, e.g. 0x0DF8
+position, 0x0DC7 velocity, 0x0C3F acceleration, 0x0DC0 position+velocity, 0x0C00
+position+velocity+acceleration, 0x0C07 velocity+acceleration. The controller is a cascaded
+P (position) / P (velocity) loop plus feed-forward; when the setpoint is consistent with a
+double integrator within the limits, the feedback terms are zero and the vehicle follows
+the feed-forward exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .vehicle import Limits
+
+IGNORE_POS = 0x007
+IGNORE_VEL = 0x038
+IGNORE_ACC = 0x1C0
+FORCE_SET = 0x200
+IGNORE_YAW = 0x400
+IGNORE_YAW_RATE = 0x800
+
+FRAME_LOCAL_NED = 1
+POS_LIMIT_M = 1.0e5
+VEL_LIMIT_MPS = 100.0
+ACC_LIMIT_MPS2 = 100.0
+
+KP_POS_PER_S = 1.0
+KV_VEL_PER_S = 4.0  # 4 * KP: the cascade is critically damped
+BRAKE_FRACTION = 0.8  # of the accel limit, when planning to stop at a position target
+
+
+class SetpointError(ValueError):
+    """A setpoint that must not move the vehicle (NaN, out of range, unsupported)."""
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """Per-axis targets; a mask entry is True where that term is used."""
+
+    pos_ned_m: np.ndarray
+    vel_ned_mps: np.ndarray
+    acc_ned_mps2: np.ndarray
+    use_pos: np.ndarray
+    use_vel: np.ndarray
+    use_acc: np.ndarray
+    yaw_rad: float | None = None
+
+    @property
+    def has_position(self) -> bool:
+        return bool(self.use_pos.any())
+
+    @classmethod
+    def hold(cls, pos_ned_m: np.ndarray) -> Setpoint:
+        """A position-only setpoint, used for hold modes."""
+        z = np.zeros(3)
+        on, off = np.ones(3, bool), np.zeros(3, bool)
+        return cls(np.array(pos_ned_m, float), z, z, on, off, off)
+
+
+def _bits(type_mask: int, shift: int) -> np.ndarray:
+    return np.array([not (type_mask >> (shift + i)) & 1 for i in range(3)], dtype=bool)
+
+
+def parse_local_ned(
+    type_mask: int,
+    frame: int,
+    pos: tuple[float, float, float],
+    vel: tuple[float, float, float],
+    acc: tuple[float, float, float],
+    yaw_rad: float,
+) -> Setpoint:
+    """Decode SET_POSITION_TARGET_LOCAL_NED fields; raise SetpointError if unusable."""
+    if frame != FRAME_LOCAL_NED:
+        raise SetpointError(f"frame {frame} unsupported (only MAV_FRAME_LOCAL_NED)")
+    if type_mask & FORCE_SET:
+        raise SetpointError("force setpoints unsupported")
+    use_pos, use_vel, use_acc = _bits(type_mask, 0), _bits(type_mask, 3), _bits(type_mask, 6)
+    if not (use_pos.any() or use_vel.any() or use_acc.any()):
+        raise SetpointError(f"type_mask 0x{type_mask:04X} uses no field")
+    arrays = []
+    for name, values, used, limit in (
+        ("position", pos, use_pos, POS_LIMIT_M),
+        ("velocity", vel, use_vel, VEL_LIMIT_MPS),
+        ("acceleration", acc, use_acc, ACC_LIMIT_MPS2),
+    ):
+        arr = np.array(values, dtype=float)
+        sel = arr[used]
+        if not np.all(np.isfinite(sel)) or np.any(np.abs(sel) > limit):
+            raise SetpointError(f"{name} field NaN or out of range")
+        arr[~used] = 0.0
+        arrays.append(arr)
+    yaw = None
+    if not type_mask & IGNORE_YAW and math.isfinite(yaw_rad):
+        yaw = float(yaw_rad)
+    return Setpoint(arrays[0], arrays[1], arrays[2], use_pos, use_vel, use_acc, yaw)
+
+
+def track(
+    sp: Setpoint, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray, limits: Limits
+) -> np.ndarray:
+    """Commanded acceleration (before actuator limits) for one setpoint."""
+    a_lo, a_hi = limits.accel_bounds_mps2()
+    v_lo, v_hi = limits.speed_bounds_mps()
+    err = np.where(sp.use_pos, sp.pos_ned_m - pos_ned_m, 0.0)
+    # stop-able approach speed: never faster than braking at BRAKE_FRACTION of the limit
+    approach = np.minimum(
+        KP_POS_PER_S * np.abs(err), np.sqrt(2.0 * BRAKE_FRACTION * a_hi * np.abs(err))
+    )
+    v_des = np.where(sp.use_vel, sp.vel_ned_mps, 0.0) + np.sign(err) * approach
+    v_des = np.clip(v_des, v_lo, v_hi)
+    has_v = sp.use_pos | sp.use_vel
+    acc = np.where(sp.use_acc, sp.acc_ned_mps2, 0.0)
+    acc = acc + np.where(has_v, KV_VEL_PER_S * (v_des - vel_ned_mps), 0.0)
+    return np.clip(acc, a_lo, a_hi)
+
+
+def brake(vel_ned_mps: np.ndarray, limits: Limits, dt_s: float) -> np.ndarray:
+    """Maximum deceleration to rest, ending exactly at zero velocity."""
+    a_lo, a_hi = limits.accel_bounds_mps2()
+    return np.clip(-vel_ned_mps / dt_s, a_lo, a_hi)
