@@ -1,0 +1,61 @@
+"""Helpers for tests that fly the SITL with real clients over 127.0.0.1."""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from pymavlink import mavutil
+
+from .config import SitlConfig
+from .server import SitlServer
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def sitl_with_gcs(**config: Any) -> Iterator[tuple[SitlServer, Any]]:
+    """A running SITL that targets a fresh pymavlink ``udpin`` link; both closed on exit."""
+    gcs_port = free_udp_port()
+    cfg = SitlConfig(listen_port=0, targets=[("127.0.0.1", gcs_port)], **config)
+    link = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190
+    )
+    srv = SitlServer(cfg)
+    try:
+        srv.start()
+        if link.wait_heartbeat(timeout=5) is None:
+            raise TimeoutError("no heartbeat from the SITL")
+        yield srv, link
+    finally:
+        srv.stop()
+        link.close()
+
+
+def recv(
+    link: Any, types: str | list[str], timeout_s: float, cond: Callable[[Any], bool] | None = None
+) -> Any:
+    """First message of the given type(s) satisfying cond, or None after timeout_s (wall)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return None
+        msg = link.recv_match(type=types, blocking=True, timeout=min(left, 0.2))
+        if msg is not None and (cond is None or cond(msg)):
+            return msg
+
+
+def command(link: Any, cmd: int, *params: float, timeout_s: float = 3.0) -> Any:
+    """Send COMMAND_LONG to sysid 1 / compid 1 and wait for its ACK (None on timeout)."""
+    p = list(params) + [0.0] * (7 - len(params))
+    link.mav.command_long_send(1, 1, cmd, 0, *p)
+    return recv(link, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
