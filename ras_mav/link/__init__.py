@@ -1,0 +1,1 @@
+"""The MAVLink link behind intent facades: transport, action, offboard, telemetry."""

@@ -1,0 +1,209 @@
+"""open_link(url) -> Link: MAVLink 2 over one pymavlink mavutil connection, every frame captured.
+
+mavutil is used only as the byte transport (its URL forms: udpin:, udpout:, tcp:, serial
+device[,baud]); packing and parsing use an explicit MAVLink 2 `common` dialect object, so no
+environment variable or module global decides the wire version. A reader thread parses
+incoming bytes; every frame in and out becomes a MavFrame handed to the `tap` (the
+recorder) and to subscribers. Send times are taken right after the bytes leave.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink import mavutil
+
+from ras_mav.errors import LinkError
+from ras_mav.link import _protocol as P
+
+
+@dataclass
+class MavFrame:
+    """One MAVLink frame as it crossed the wire; `raw` is its exact bytes."""
+
+    t_mono_ns: int
+    direction: str  # "rx" or "tx"
+    raw: bytes
+    sysid: int
+    compid: int
+    seq: int
+    msgid: int  # -1 for bytes that did not parse (crc_ok False)
+    name: str
+    signed: bool
+    crc_ok: bool
+    index: int = 0  # per-direction counter, ties decoded messages and setpoints to it
+    msg: Any = field(default=None, repr=False, compare=False)  # the pymavlink message
+
+    def fields(self) -> dict[str, Any] | None:
+        """Decoded fields (pymavlink's to_dict without its type tag), or None if unparsed."""
+        if self.msg is None or not self.crc_ok:
+            return None
+        d = self.msg.to_dict()
+        d.pop("mavpackettype", None)
+        return d
+
+
+Tap = Callable[[MavFrame], None]
+
+
+class Link:
+    """A MAVLink 2 connection with a reader thread; thread-safe `send`."""
+
+    def __init__(self, url: str, conn: Any, tap: Tap | None = None,
+                 sysid: int = P.GCS_SYSID, compid: int = P.GCS_COMPID) -> None:
+        self.url = url
+        self._conn = conn
+        self._tap = tap
+        self._mav = P.MAVLINK.MAVLink(None, sysid, compid)
+        self._mav.robust_parsing = True
+        self._send_lock = threading.Lock()
+        self._subs_lock = threading.Lock()
+        self._subs: list[Callable[[MavFrame], None]] = []
+        self._stop = threading.Event()
+        self._rx_index = 0
+        self._tx_index = 0
+        self.last_rx_mono_ns: int | None = None
+        self.rx_count = 0
+        self.tx_count = 0
+        self.bad_count = 0
+        self.read_error: str | None = None
+        self._thread = threading.Thread(target=self._read_loop, name="ras-mav-link", daemon=True)
+        self._thread.start()
+
+    # -- sending -------------------------------------------------------------------------
+    @property
+    def mav(self) -> Any:
+        """The dialect object, for its `*_encode` methods."""
+        return self._mav
+
+    def send(self, msg: Any) -> MavFrame:
+        """Pack and send one message; returns its frame with the send time."""
+        with self._send_lock:
+            buf = bytes(msg.pack(self._mav))
+            self._conn.write(buf)
+            t = time.monotonic_ns()
+            hdr = msg.get_header()
+            frame = MavFrame(t, "tx", buf, hdr.srcSystem, hdr.srcComponent, hdr.seq,
+                             msg.get_msgId(), msg.get_type(), msg.get_signed(), True,
+                             self._tx_index, msg)
+            self._tx_index += 1
+            self.tx_count += 1
+        self._deliver(frame)
+        return frame
+
+    # -- receiving -----------------------------------------------------------------------
+    def subscribe(self, callback: Callable[[MavFrame], None]) -> Callable[[], None]:
+        """Call `callback(frame)` for every received frame (on the reader thread)."""
+        with self._subs_lock:
+            self._subs.append(callback)
+
+        def unsubscribe() -> None:
+            with self._subs_lock:
+                if callback in self._subs:
+                    self._subs.remove(callback)
+
+        return unsubscribe
+
+    def wait_for(self, predicate: Callable[[MavFrame], bool], timeout_s: float) -> MavFrame | None:
+        """The first received frame for which `predicate` holds, or None after timeout_s."""
+        found: list[MavFrame] = []
+        event = threading.Event()
+
+        def check(frame: MavFrame) -> None:
+            if not event.is_set() and frame.crc_ok and predicate(frame):
+                found.append(frame)
+                event.set()
+
+        unsubscribe = self.subscribe(check)
+        try:
+            event.wait(timeout_s)
+        finally:
+            unsubscribe()
+        return found[0] if found else None
+
+    def silent_for_s(self) -> float:
+        """Seconds since the last received frame (inf if none yet)."""
+        last = self.last_rx_mono_ns
+        return float("inf") if last is None else (time.monotonic_ns() - last) / 1e9
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        try:
+            self._conn.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _deliver(self, frame: MavFrame) -> None:
+        if self._tap is not None:
+            self._tap(frame)
+        if frame.direction == "rx":
+            with self._subs_lock:
+                subs = list(self._subs)
+            for cb in subs:
+                cb(frame)
+
+    def _read_loop(self) -> None:
+        conn = self._conn
+        while not self._stop.is_set():
+            try:
+                ready = conn.select(0.05) if getattr(conn, "fd", None) is not None else True
+                data = conn.recv() if ready else b""
+            except (OSError, ValueError) as exc:
+                if self._stop.is_set():
+                    return
+                self.read_error = str(exc)
+                time.sleep(0.05)
+                continue
+            if not data:
+                if getattr(conn, "fd", None) is None:
+                    time.sleep(0.005)
+                continue
+            t = time.monotonic_ns()
+            data = data.encode("latin-1") if isinstance(data, str) else bytes(data)
+            for msg in self._mav.parse_buffer(data) or []:
+                self._deliver(self._rx_frame(msg, t))
+
+    def _rx_frame(self, msg: Any, t: int) -> MavFrame:
+        self.last_rx_mono_ns = t
+        self.rx_count += 1
+        index = self._rx_index
+        self._rx_index += 1
+        if msg.get_type() == "BAD_DATA":
+            self.bad_count += 1
+            return MavFrame(t, "rx", bytes(msg.data), 0, 0, 0, -1, "BAD_DATA", False, False,
+                            index, msg)
+        hdr = msg.get_header()
+        return MavFrame(t, "rx", bytes(msg.get_msgbuf()), hdr.srcSystem, hdr.srcComponent,
+                        hdr.seq, msg.get_msgId(), msg.get_type(), msg.get_signed(), True,
+                        index, msg)
+
+
+def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
+              compid: int = P.GCS_COMPID) -> Link:
+    """Open a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial)."""
+    forms = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "COM")
+    if not url.startswith(forms):
+        raise LinkError(f"{url}: expected a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, "
+                        "tcp:HOST:PORT or a serial device)")
+    try:
+        conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid,
+                                          autoreconnect=False, retries=0)
+    except (OSError, ValueError) as exc:
+        raise LinkError(f"{url}: cannot open ({_reason(exc)})") from None
+    return Link(url, conn, tap, sysid, compid)
+
+
+def _reason(exc: BaseException) -> str:
+    text = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+    return text.splitlines()[0] if text else type(exc).__name__

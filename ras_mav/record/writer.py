@@ -1,0 +1,206 @@
+"""Recorder: one MCAP file per flight, written by its own thread behind a queue.
+
+Why a thread: logging must never delay a setpoint. The caller's side of every method is a
+`SimpleQueue.put` of plain values (no JSON, no I/O); encoding, chunking, compression and
+writes happen on the writer thread. The thread closes the current chunk and flushes it to
+the OS at least every `flush_interval_s` (0.5 s by default), so a process killed at any
+moment loses at most that much (the reader recovers every complete chunk).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import Any, Protocol
+
+from mcap.writer import CompressionType, Writer
+
+from ras_mav import __version__
+from ras_mav.record import schemas as S
+
+_STOP = object()
+
+
+class FrameLike(Protocol):
+    """What the recorder needs of a MAVLink frame (link.transport.MavFrame has it)."""
+
+    t_mono_ns: int
+    direction: str
+    raw: bytes
+    sysid: int
+    compid: int
+    seq: int
+    msgid: int
+    name: str
+    signed: bool
+    crc_ok: bool
+    index: int
+
+    def fields(self) -> dict[str, Any] | None: ...
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON values: non-finite floats -> None, bytes -> list of ints, numpy -> lists."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, bool | int | str) or value is None:
+        return value
+    if isinstance(value, bytes | bytearray):
+        return list(value)
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if hasattr(value, "tolist"):
+        return jsonable(value.tolist())
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    return str(value)
+
+
+class Recorder:
+    """Thread-safe, non-blocking MCAP recorder.
+
+    Use as a context manager, or call `start()` and `close()`. After `close()` the file has
+    its summary and footer; without it (a crash) every flushed chunk is still readable.
+    """
+
+    def __init__(self, path: str | Path, flush_interval_s: float = 0.5,
+                 chunk_size: int = 512 * 1024) -> None:
+        self.path = Path(path)
+        self.flush_interval_s = flush_interval_s
+        self._chunk_size = chunk_size
+        self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        self._closed = False
+        self.error: BaseException | None = None  # set if the writer thread failed
+        self.wall_minus_mono_ns = time.time_ns() - time.monotonic_ns()
+        self.messages_written = 0
+
+    # -- caller side: each is one queue put -------------------------------------------
+    def start(self) -> Recorder:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(self.path, "wb")  # noqa: SIM115 - owned and closed by the writer thread
+        writer = Writer(fh, chunk_size=self._chunk_size, compression=CompressionType.ZSTD)
+        writer.start(profile="", library=f"ras-mav {__version__}")
+        self._thread = threading.Thread(target=self._run, args=(writer, fh),
+                                        name="ras-mav-recorder", daemon=True)
+        self._thread.start()
+        self.metadata("clock", {"wall_minus_mono_ns": str(self.wall_minus_mono_ns)})
+        return self
+
+    def message(self, topic: str, data: dict[str, Any], t_mono_ns: int | None = None) -> None:
+        """Log a JSON message on `topic` at `t_mono_ns` (now if None)."""
+        t = time.monotonic_ns() if t_mono_ns is None else t_mono_ns
+        self._put(("msg", topic, data, t))
+
+    def frame(self, frame: FrameLike) -> None:
+        """Log one MAVLink frame: raw on /mavlink/<dir>, decoded on /mavlink/<dir>/<NAME>."""
+        self._put(("frame", frame))
+
+    def log(self, text: str, level: int = S.INFO, name: str = "ras-mav",
+            t_mono_ns: int | None = None) -> None:
+        t = time.monotonic_ns() if t_mono_ns is None else t_mono_ns
+        self._put(("log", text, level, name, t))
+
+    def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
+        self._put(("attach", name, bytes(data), media_type, time.monotonic_ns()))
+
+    def metadata(self, name: str, data: dict[str, str]) -> None:
+        self._put(("meta", name, {str(k): str(v) for k, v in data.items()}))
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Drain the queue, write the summary and footer, close the file."""
+        if self._closed or self._thread is None:
+            return
+        self._closed = True
+        self._q.put(_STOP)
+        self._thread.join(timeout_s)
+
+    def __enter__(self) -> Recorder:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _put(self, item: tuple[Any, ...]) -> None:
+        if not self._closed:
+            self._q.put(item)
+
+    # -- writer thread ------------------------------------------------------------------
+    def _run(self, writer: Writer, fh: Any) -> None:
+        channels: dict[str, int] = {}
+        schema_ids: dict[str, int] = {}
+        pending = False
+        next_flush = time.monotonic() + self.flush_interval_s
+
+        def channel(topic: str) -> int:
+            cid = channels.get(topic)
+            if cid is None:
+                name = S.schema_name(topic)
+                sid = schema_ids.get(name)
+                if sid is None:
+                    sid = schema_ids[name] = writer.register_schema(name, "jsonschema",
+                                                                   S.schema_bytes(name))
+                cid = channels[topic] = writer.register_channel(topic, "json", sid)
+            return cid
+
+        def write(topic: str, data: dict[str, Any], t_mono_ns: int) -> None:
+            blob = json.dumps(jsonable(data), separators=(",", ":"), allow_nan=False).encode()
+            t = t_mono_ns + self.wall_minus_mono_ns
+            writer.add_message(channel(topic), log_time=t, data=blob, publish_time=t)
+            self.messages_written += 1
+
+        try:
+            while True:
+                try:
+                    item = self._q.get(timeout=max(0.0, next_flush - time.monotonic()))
+                except queue.Empty:
+                    item = None
+                if item is _STOP:
+                    break
+                if item is not None:
+                    self._handle(item, write, writer)
+                    pending = True
+                if pending and time.monotonic() >= next_flush:
+                    writer.flush()
+                    pending = False
+                if time.monotonic() >= next_flush:
+                    next_flush = time.monotonic() + self.flush_interval_s
+            writer.finish()
+        except BaseException as exc:  # keep the caller alive; the file stays recoverable
+            self.error = exc
+        finally:
+            fh.close()
+
+    def _handle(self, item: tuple[Any, ...], write: Any, writer: Writer) -> None:
+        kind = item[0]
+        if kind == "msg":
+            _, topic, data, t = item
+            write(topic, data, t)
+        elif kind == "frame":
+            f = item[1]
+            write(S.MAVLINK_RX if f.direction == "rx" else S.MAVLINK_TX, {
+                "index": f.index, "t_mono_ns": f.t_mono_ns, "direction": f.direction,
+                "raw_b64": base64.b64encode(f.raw).decode(), "len": len(f.raw),
+                "sysid": f.sysid, "compid": f.compid, "seq": f.seq, "msgid": f.msgid,
+                "name": f.name, "signed": f.signed, "crc_ok": f.crc_ok}, f.t_mono_ns)
+            fields = f.fields()
+            if fields is not None:
+                write(S.decoded_topic(f.direction, f.name),
+                      {"index": f.index, "t_mono_ns": f.t_mono_ns, "seq": f.seq, **fields},
+                      f.t_mono_ns)
+        elif kind == "log":
+            _, text, level, name, t = item
+            write(S.LOG, {"timestamp": S.stamp(t + self.wall_minus_mono_ns), "level": level,
+                          "message": text, "name": name, "file": "", "line": 0}, t)
+        elif kind == "attach":
+            _, name, data, media_type, t = item
+            wall = t + self.wall_minus_mono_ns
+            writer.add_attachment(create_time=wall, log_time=wall, name=name,
+                                  media_type=media_type, data=data)
+        elif kind == "meta":
+            writer.add_metadata(item[1], item[2])
