@@ -139,7 +139,8 @@ def parse_mission(
     r.known(start_t, "start", {"x", "y", "vx", "vy"})
     x0 = np.array([r.number(start_t, "start.x"), r.number(start_t, "start.vx", 0.0),
                    r.number(start_t, "start.y"), r.number(start_t, "start.vy", 0.0)])
-    if not (field_box.x_lo <= x0[0] <= field_box.x_hi and field_box.y_lo <= x0[2] <= field_box.y_hi):
+    fb = field_box
+    if not (fb.x_lo <= x0[0] <= fb.x_hi and fb.y_lo <= x0[2] <= fb.y_hi):
         raise MissionError(src, "start", f"a position inside the field {list(field_box.bounds)}",
                            [x0[0], x0[2]])
     for axis, v in (("vx", x0[1]), ("vy", x0[3])):

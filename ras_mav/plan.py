@@ -110,7 +110,8 @@ class Plan:
         try:
             text = Path(path).read_text(encoding="utf-8")
         except FileNotFoundError:
-            raise PlanFormatError(source, "(file)", "an existing plan file", "no such file") from None
+            raise PlanFormatError(source, "(file)", "an existing plan file",
+                                  "no such file") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise PlanFormatError(source, "(file)", "a readable UTF-8 file", str(exc)) from None
         try:

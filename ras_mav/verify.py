@@ -87,8 +87,10 @@ class Verdict:
             note = "" if name in self.required else " (not required: avoid = sample)"
             where = "" if c.ok or c.first_step is None else (
                 f" at step {c.first_step}, t = {c.first_time_s:.2f} s")
-            lines.append(f"  {mark} {name:<14}{where}{': ' + c.detail if c.detail else ''}{note}")
-        lines.append(f"  min clearance {self.min_clearance:.4f} (samples {self.min_clearance_samples:.4f})")
+            text = f"  {mark} {name:<14}{where}{': ' + c.detail if c.detail else ''}{note}"
+            lines.append(text.rstrip())
+        lines.append(f"  min clearance {self.min_clearance:.4f} "
+                     f"(samples {self.min_clearance_samples:.4f})")
         return lines
 
 
@@ -205,7 +207,8 @@ def check_trajectory(
     else:
         leave = ~in_xt[reach_idx:]
         stay_lo, stay_hi = lo[reach_idx:], hi[reach_idx:]
-        leave_between = ((stay_lo[:, 0] < tb.x_lo - bound_tol) | (stay_hi[:, 0] > tb.x_hi + bound_tol)
+        leave_between = ((stay_lo[:, 0] < tb.x_lo - bound_tol)
+                         | (stay_hi[:, 0] > tb.x_hi + bound_tol)
                          | (stay_lo[:, 1] < tb.y_lo - bound_tol)
                          | (stay_hi[:, 1] > tb.y_hi + bound_tol))
         leave[: len(leave_between)] |= leave_between

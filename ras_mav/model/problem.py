@@ -7,7 +7,7 @@ checks at and between samples live here so that every planner and the verifier s
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
@@ -17,7 +17,7 @@ from ras_mav.model.sets import Box, Target, axis_range
 _TOL = 1e-9
 
 
-class AvoidStrength(str, Enum):
+class AvoidStrength(StrEnum):
     """How strictly "avoid" is read (DESIGN.md §2)."""
 
     SAMPLE = "sample"  # the paper's spec: samples only

@@ -1,0 +1,38 @@
+"""Planners and the one call that runs a mission's planner: solve_mission."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ras_mav.planning import registry
+from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition
+
+__all__ = ["PlanResult", "PlanStatus", "StopCondition", "registry", "solve_mission"]
+
+
+def solve_mission(mission, planner: str | None = None, params=None, seed: int | None = None,
+                  x0: np.ndarray | None = None) -> PlanResult:
+    """Run the mission's planner (or another) with its seed; the plan is tagged with both.
+
+    `params` is the planner's params dataclass (defaults to the mission's when the planner is
+    the mission's, else the planner's defaults); `x0` (4,) overrides the mission's start.
+    """
+    cfg = mission.planner
+    name = planner or cfg.name
+    spec = registry.get(name)
+    if params is None:
+        params = cfg.params if name == cfg.name else spec.params_type()
+    seed = cfg.seed if seed is None else seed
+    problem = mission.problem if x0 is None else mission.problem.with_start(x0)
+    stop = StopCondition(max_iterations=getattr(params, "max_iterations", None),
+                         time_limit_s=cfg.time_limit_s)
+    t0 = time.perf_counter()
+    result = spec.solve(problem, params, np.random.default_rng(seed), stop)
+    result.stats.setdefault("planning_time_s", time.perf_counter() - t0)
+    if result.plan is not None:
+        result.plan.seed = seed
+        result.plan.mission = mission.name
+        result.plan.planner = name
+    return result

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any, Protocol
 
 import numpy as np
@@ -14,7 +14,7 @@ from ras_mav.plan import Plan
 from ras_mav.planning.tree import PlannerTree
 
 
-class PlanStatus(str, Enum):
+class PlanStatus(StrEnum):
     """An honest outcome: a time-out is not an infeasibility proof."""
 
     EXACT_SOLUTION = "exact_solution"

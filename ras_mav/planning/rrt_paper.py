@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ras_mav.model import Problem
-from ras_mav.model.sets import axis_range
 from ras_mav.plan import Plan
 from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
 from ras_mav.planning.registry import PlannerSpec, register
@@ -172,24 +171,23 @@ def _stay(problem: Problem, x: np.ndarray, params: RrtPaperParams) -> np.ndarray
     and the whole braking path is checked to stay in the box.
     """
     dyn = problem.dynamics
+    v0 = np.array([x[1], x[3]])
     if params.stay == "brake":
-        u = dyn.brake_inputs(np.array([x[1], x[3]]))
-    else:
-        rows, v = [], np.array([x[1], x[3]])
-        while np.max(np.abs(v)) > 1e-6 and len(rows) < 10_000:
-            step = np.clip(-params.damping * v, -dyn.u_max, dyn.u_max)
-            rows.append(step)
-            v = v + dyn.tau_s * step
-        u = np.array(rows).reshape(-1, 2)
-    box, tau = problem.target.box, dyn.tau_s
-    s = x.copy()
-    for uk in u:
-        xr = axis_range(s[0], s[1], uk[0], tau)
-        yr = axis_range(s[2], s[3], uk[1], tau)
-        if xr[0] < box.x_lo or xr[1] > box.x_hi or yr[0] < box.y_lo or yr[1] > box.y_hi:
-            return None
-        s = dyn.step(s, uk)
-    return u if problem.in_target(s) else None
+        u = dyn.brake_inputs(v0)
+    else:  # the paper's damping: v[k] = (1 - damping tau)^k v0 until |v| <= 1e-6
+        rate = 1.0 - params.damping * dyn.tau_s
+        peak = float(np.max(np.abs(v0)))
+        steps = 0 if peak <= 1e-6 else int(np.ceil(np.log(1e-6 / peak) / np.log(rate)))
+        u = -params.damping * v0[None, :] * rate ** np.arange(steps)[:, None]
+        u = np.clip(u, -dyn.u_max, dyn.u_max)
+    # Braking never reverses a velocity, so each axis moves monotonically from x to its rest
+    # position: the whole stay is in the box if and only if both ends are.
+    tau = dyn.tau_s
+    v_before = v0 + tau * np.vstack([np.zeros((1, 2)), np.cumsum(u, axis=0)[:-1]])
+    rest = np.array([x[0], x[2]]) + (v_before * tau + 0.5 * u * tau * tau).sum(axis=0)
+    if not problem.target.box.contains(float(rest[0]), float(rest[1])):
+        return None
+    return u
 
 
 def _extract_path(parent: np.ndarray, goal: int) -> list[int]:

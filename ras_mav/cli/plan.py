@@ -1,0 +1,112 @@
+"""`ras-mav plan MISSION`: plan, verify, write plan.json and the figures."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from ras_mav.cli._common import parse_floats, parse_param, print_json
+from ras_mav.errors import MissionError, UsageError
+from ras_mav.mission import load_mission, make_planner_params
+from ras_mav.planning import registry, solve_mission
+from ras_mav.verify import verify
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="plan a mission, verify it, write plan.json and figures",
+                       description="Plan a mission with its planner (or --planner), check the "
+                       "plan with the independent verifier, write plan.json and the figures.")
+    p.add_argument("mission", help="mission file (TOML), e.g. missions/paper.toml")
+    p.add_argument("--planner", help=f"planner name: {', '.join(registry.names())}")
+    p.add_argument("--seed", type=int, help="random seed (default: the mission's)")
+    p.add_argument("--start", metavar="X,VX,Y,VY", help="start state, overrides the mission's")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="planner parameter, repeatable (e.g. --param goal_bias=0.1)")
+    p.add_argument("--max-iterations", type=int, help="shorthand for --param max_iterations=N")
+    p.add_argument("--out", default="out/plan", help="output folder (default: out/plan)")
+    p.add_argument("--no-figures", action="store_true", help="write plan.json only")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission)
+    name = args.planner or mission.planner.name
+    if name not in registry.names():
+        raise UsageError("--planner", f"one of {registry.names()}", name)
+    if args.seed is not None and args.seed < 0:
+        raise UsageError("--seed", "a whole number >= 0", args.seed)
+    values = dict(parse_param("--param", t) for t in args.param)
+    if args.max_iterations is not None:
+        values["max_iterations"] = args.max_iterations
+    base = mission.planner.params if name == mission.planner.name else None
+    if base is not None and dataclasses.is_dataclass(base):
+        values = {**dataclasses.asdict(base), **values}
+    try:
+        params = make_planner_params(name, values, "command line", "--param")
+    except MissionError as exc:
+        raise UsageError(exc.key_path, exc.expected, exc.found) from None
+    x0 = None
+    if args.start:
+        x0 = parse_floats("--start", args.start, 4, "x, vx, y, vy")
+        problem = mission.problem.with_start(x0)
+        from ras_mav.planning.base import start_problem
+
+        reason = start_problem(problem)
+        if reason:
+            raise UsageError("--start", "a start in the domain and outside every box", reason)
+
+    result = solve_mission(mission, planner=name, params=params, seed=args.seed, x0=x0)
+    problem = mission.problem if x0 is None else mission.problem.with_start(x0)
+    out = Path(args.out)
+    verdict = verify(problem, result.plan) if result.plan is not None else None
+    files: list[Path] = []
+    if result.plan is not None:
+        result.plan.stats["verified"] = bool(verdict.ok)
+        files.append(result.plan.write(out / "plan.json"))
+    if not args.no_figures:
+        from ras_mav.plots import plan_figures
+
+        seed = args.seed if args.seed is not None else mission.planner.seed
+        title = f"{mission.name}: {name}, seed {seed}"
+        files += plan_figures(problem, result.plan, result.tree, out, title)
+    ok = result.status.solved and verdict is not None and verdict.ok
+    summary = {
+        "mission": mission.name,
+        "planner": name,
+        "status": result.status.value,
+        "message": result.message,
+        "found": result.plan is not None,
+        "verified": bool(verdict.ok) if verdict else False,
+        "iterations": result.stats.get("iterations"),
+        "tree_nodes": result.stats.get("tree_nodes"),
+        "planning_time_s": result.stats.get("planning_time_s"),
+        "flight_duration_s": result.plan.duration_s if result.plan else None,
+        "reach_time_s": result.plan.reach_time_s if result.plan else None,
+        "verdict": verdict.to_dict() if verdict else None,
+        "files": [str(f) for f in files],
+    }
+    if args.json:
+        print_json(summary)
+    else:
+        _print_summary(summary, verdict)
+    return 0 if ok else 1
+
+
+def _print_summary(s: dict, verdict) -> None:
+    found = "found" if s["found"] else f"not found ({s['status']}: {s['message']})"
+    print(f"{s['mission']}: {s['planner']}: plan {found}")
+    stats = [f"{k.replace('_', ' ')} {s[k]}" for k in ("iterations", "tree_nodes")
+             if s[k] is not None]
+    if s["planning_time_s"] is not None:
+        stats.append(f"planning time {s['planning_time_s']:.3f} s")
+    print("  " + ", ".join(stats))
+    if s["found"]:
+        print(f"  flight {s['flight_duration_s']:.1f} s (reach at {s['reach_time_s']:.1f} s, "
+              f"then brake to rest in the target)")
+        print(f"  verifier: {'VERIFIED' if verdict.ok else 'FAILED'}")
+        for line in verdict.summary_lines():
+            print("  " + line)
+    for f in s["files"]:
+        print(f"  wrote {f}")
