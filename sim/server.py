@@ -99,6 +99,7 @@ class SitlServer:
         self.rx = RxHandler(self)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setblocking(False)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         try:
             self._sock.bind((config.bind_host, config.resolved_listen_port()))
         except OSError:

@@ -54,8 +54,16 @@ def recv(
             return msg
 
 
+def drain(link: Any) -> None:
+    """Drop queued messages, so a reply is not lost behind a full socket buffer."""
+    for _ in range(100000):
+        if link.recv_match(blocking=False) is None:
+            return
+
+
 def command(link: Any, cmd: int, *params: float, timeout_s: float = 3.0) -> Any:
     """Send COMMAND_LONG to sysid 1 / compid 1 and wait for its ACK (None on timeout)."""
     p = list(params) + [0.0] * (7 - len(params))
+    drain(link)
     link.mav.command_long_send(1, 1, cmd, 0, *p)
     return recv(link, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
