@@ -45,7 +45,7 @@ def _write_sample(path, n_frames=50):
             rec.message(S.SETPOINT, {"index": k, "phase": "stream", "t_s": k * 0.02,
                                      "t_mono_ns": 1000 + k, "tx_index": k,
                                      "pos_ned_m": [k, 0, -2], "vel_ned_mps": [1, 0, 0],
-                                     "acc_ned_mps2": [0, 0, 0], "feedback_ned_mps": [0, 0, 0],
+                                     "acc_ned_mps2": [0, 0, 0], "feedback_ned_m": [0, 0, 0],
                                      "type_mask": 0xC00})
             rec.message(S.VEHICLE_STATE, {"t_s": k * 0.1, "t_mono_ns": 2000 + k,
                                           "pos_ned_m": [k, 0, -2], "vel_ned_mps": [0, 0, 0],

@@ -64,7 +64,7 @@ class LoggedFrame:
 @dataclass
 class SetpointLog:
     """Setpoints as sent (K of them). Arrays: t_s, t_mono_ns, type_mask, tx_index (K,);
-    pos_ned_m, vel_ned_mps, acc_ned_mps2, feedback_ned_mps (K, 3); phase: K strings.
+    pos_ned_m, vel_ned_mps, acc_ned_mps2, feedback_ned_m (K, 3); phase: K strings.
     t_s is the stream's own time (0 at the first streamed setpoint, in vehicle seconds)."""
 
     t_s: np.ndarray
@@ -72,7 +72,7 @@ class SetpointLog:
     pos_ned_m: np.ndarray
     vel_ned_mps: np.ndarray
     acc_ned_mps2: np.ndarray
-    feedback_ned_mps: np.ndarray
+    feedback_ned_m: np.ndarray
     type_mask: np.ndarray
     tx_index: np.ndarray
     phase: list[str]
@@ -300,7 +300,7 @@ def _setpoints(rows: list[dict[str, Any]]) -> SetpointLog:
         pos_ned_m=_vec(rows, "pos_ned_m"),
         vel_ned_mps=_vec(rows, "vel_ned_mps"),
         acc_ned_mps2=_vec(rows, "acc_ned_mps2"),
-        feedback_ned_mps=_vec(rows, "feedback_ned_mps"),
+        feedback_ned_m=_vec(rows, "feedback_ned_m"),
         type_mask=np.array([r["type_mask"] for r in rows], np.int64),
         tx_index=np.array([r.get("tx_index", -1) for r in rows], np.int64),
         phase=[r.get("phase", "") for r in rows],

@@ -81,8 +81,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "ras_mav.Setpoint": _obj("ras_mav.Setpoint", {
         "index": _INT, "phase": _STR, "t_s": _NUM, "t_mono_ns": _INT, "tx_index": _INT,
         "pos_ned_m": _VEC3, "vel_ned_mps": _VEC3, "acc_ned_mps2": _VEC3,
-        "feedback_ned_mps": _VEC3, "type_mask": _INT,
-    }, "A setpoint as sent: stream time t_s, send time t_mono_ns, its /mavlink/tx index."),
+        "feedback_ned_m": _VEC3, "type_mask": _INT,
+    }, "A setpoint as sent: stream time t_s, send time t_mono_ns, its /mavlink/tx index; "
+       "feedback_ned_m is the ground-side position correction included in pos_ned_m."),
     "ras_mav.VehicleState": _obj("ras_mav.VehicleState", {
         "t_s": _NUM, "t_mono_ns": _INT, "pos_ned_m": _VEC3, "vel_ned_mps": _VEC3,
         "armed": _BOOL, "mode": _STR, "landed": _BOOL,
