@@ -1,0 +1,104 @@
+"""`ras-mav relay`: a fault-injecting UDP relay between a ground tool and a vehicle."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import signal
+import sys
+import time
+
+from ras_mav.errors import UsageError
+from ras_mav.plan import write_json_atomic
+from ras_mav.relay import Faults, Relay, parse_outage
+
+_KEYS = {f.name for f in dataclasses.fields(Faults)}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "relay", help="fault-injecting UDP relay between a ground tool and a vehicle",
+        description="Forward MAVLink datagrams between a vehicle and a ground tool on "
+        "127.0.0.1 with seeded faults per direction. Point the vehicle at "
+        "127.0.0.1:VEHICLE_PORT (e.g. ras-mav sitl --target 127.0.0.1:VEHICLE_PORT).",
+        epilog="faults: --fault DIR:KEY=VALUE with DIR up (ground->vehicle), down or both; "
+        "KEY one of loss, burst_enter, burst_exit, duplicate, reorder (probabilities), "
+        "delay_s, jitter_s (seconds), outage=START,DURATION (seconds; DURATION inf = "
+        "permanent, repeatable). Example: --fault both:loss=0.1 --fault up:outage=5,2")
+    p.add_argument("--ground", required=True, metavar="HOST:PORT",
+                   help="where the ground tool listens (udpin), e.g. 127.0.0.1:14540")
+    p.add_argument("--vehicle-port", type=int, default=0,
+                   help="port the vehicle sends to (default: a free one, printed)")
+    p.add_argument("--fault", action="append", default=[], metavar="DIR:KEY=VALUE")
+    p.add_argument("--seed", type=int, default=0, help="seed of the fault draws")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--stats-json", metavar="FILE",
+                   help="write the counters here every second and at exit")
+    p.set_defaults(run=run)
+
+
+def parse_faults(items: list[str]) -> tuple[Faults, Faults]:
+    values: dict[str, dict[str, object]] = {"up": {}, "down": {}}
+    for item in items:
+        direction, _, rest = item.partition(":")
+        key, _, raw = rest.partition("=")
+        if direction not in ("up", "down", "both") or not raw:
+            raise UsageError("--fault", "DIR:KEY=VALUE with DIR up, down or both", item)
+        key = "outages" if key == "outage" else key
+        if key not in _KEYS:
+            raise UsageError("--fault", f"a key among {sorted(_KEYS - {'outages'})} or outage",
+                             key)
+        try:
+            value: object = parse_outage(raw) if key == "outages" else float(raw)
+        except ValueError:
+            what = "START,DURATION seconds" if key == "outages" else "a number"
+            raise UsageError("--fault", f"{key}={what}", raw) from None
+        if key != "outages" and not math.isfinite(value):  # type: ignore[arg-type]
+            raise UsageError("--fault", f"a finite {key}", raw)
+        for d in (("up", "down") if direction == "both" else (direction,)):
+            if key == "outages":
+                values[d]["outages"] = (*values[d].get("outages", ()), value)  # type: ignore
+            else:
+                values[d][key] = value
+    try:
+        return Faults(**values["up"]), Faults(**values["down"])  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise UsageError("--fault", "valid fault values", str(exc)) from None
+
+
+def _address(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError("--ground", "HOST:PORT", text)
+    return host, int(port)
+
+
+def run(args: argparse.Namespace) -> int:
+    up, down = parse_faults(args.fault)
+    ground = _address(args.ground)
+    if not 0 <= args.vehicle_port < 65536:
+        raise UsageError("--vehicle-port", "a port number", args.vehicle_port)
+    try:
+        relay = Relay(ground, up, down, seed=args.seed, vehicle_port=args.vehicle_port)
+    except OSError as exc:
+        raise UsageError("--vehicle-port", "a free port", f"{args.vehicle_port}: {exc}") from None
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
+    relay.start()
+    print(f"relay: ready vehicle_port={relay.vehicle_port} ground={ground[0]}:{ground[1]} "
+          f"seed={args.seed}", flush=True)
+    t0 = time.monotonic()
+    try:
+        while not stopping and (args.duration is None or time.monotonic() - t0 < args.duration):
+            time.sleep(min(1.0, 0.1 if args.duration else 1.0))
+            if args.stats_json:
+                write_json_atomic(args.stats_json, relay.stats.to_dict())
+    except KeyboardInterrupt:
+        pass
+    finally:
+        relay.stop()
+        if args.stats_json:
+            write_json_atomic(args.stats_json, relay.stats.to_dict())
+        print(f"relay: stopped {relay.stats_json()}", file=sys.stdout, flush=True)
+    return 0

@@ -1,0 +1,212 @@
+"""A fault-injecting UDP relay between a ground tool and a vehicle, for fault campaigns.
+
+     ground (udpin :G) <── ground-side socket ── Relay ── vehicle-side socket :V ──> vehicle
+
+The vehicle is told to send to :V (e.g. `ras-mav sitl --target 127.0.0.1:V`); the relay
+forwards what it gets to the ground address G from its ground-side socket, and what the
+ground sends back (to that socket) to the last vehicle address it heard from. Each
+direction has its own seeded faults: random loss, bursts of loss (a two-state Gilbert-Elliott
+channel), duplication, reordering, delay with jitter, and full outages of given length.
+Everything runs on one thread with a time-ordered release queue, on 127.0.0.1 only.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import math
+import select
+import socket
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+UP = "ground_to_vehicle"
+DOWN = "vehicle_to_ground"
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults of one direction; probabilities per datagram, times in seconds."""
+
+    loss: float = 0.0  # independent random loss
+    burst_enter: float = 0.0  # P(good -> burst) per datagram
+    burst_exit: float = 0.5  # P(burst -> good) per datagram; in a burst every datagram is lost
+    duplicate: float = 0.0
+    reorder: float = 0.0  # P(a datagram is held back behind the next one)
+    delay_s: float = 0.0
+    jitter_s: float = 0.0  # uniform extra delay in [0, jitter_s]
+    outages: tuple[tuple[float, float], ...] = ()  # (start_s, duration_s) from relay start;
+    #                                               duration math.inf = permanent
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "burst_enter", "burst_exit", "duplicate", "reorder"):
+            p = getattr(self, name)
+            if not 0.0 <= p <= 1.0:
+                raise ValueError(f"{name} must be a probability in [0, 1], found {p}")
+        if self.delay_s < 0 or self.jitter_s < 0:
+            raise ValueError("delay_s and jitter_s must be >= 0")
+        for start, dur in self.outages:
+            if start < 0 or not dur > 0:
+                raise ValueError(f"outage ({start}, {dur}) needs start >= 0 and duration > 0")
+
+
+@dataclass
+class Counters:
+    received: int = 0
+    forwarded: int = 0
+    lost_random: int = 0
+    lost_burst: int = 0
+    lost_outage: int = 0
+    duplicated: int = 0
+    reordered: int = 0
+    dropped_no_peer: int = 0  # ground sent before the vehicle was heard from
+
+
+@dataclass
+class RelayStats:
+    up: Counters = field(default_factory=Counters)
+    down: Counters = field(default_factory=Counters)
+
+    def to_dict(self) -> dict[str, dict[str, int]]:
+        return {UP: asdict(self.up), DOWN: asdict(self.down)}
+
+
+class _Channel:
+    """The fault model of one direction, with its own random stream."""
+
+    def __init__(self, faults: Faults, seed: int, counters: Counters) -> None:
+        self.f, self.c = faults, counters
+        self.rng = np.random.default_rng(seed)
+        self.in_burst = False
+        self.held: bytes | None = None
+
+    def decide(self, data: bytes, t_rel_s: float) -> list[tuple[float, bytes]]:
+        """(delay_s, datagram) pairs to send for one received datagram (maybe none)."""
+        f, c = self.f, self.c
+        c.received += 1
+        r = self.rng.random(5)  # a fixed number of draws per datagram keeps runs reproducible
+        if any(s <= t_rel_s < s + d for s, d in f.outages):
+            c.lost_outage += 1
+            return []
+        self.in_burst = (r[0] >= f.burst_exit) if self.in_burst else (r[0] < f.burst_enter)
+        if self.in_burst:
+            c.lost_burst += 1
+            return []
+        if r[1] < f.loss:
+            c.lost_random += 1
+            return []
+        out: list[bytes] = []
+        if self.held is not None:
+            out = [data, self.held]
+            self.held = None
+        elif r[2] < f.reorder:
+            self.held = data
+            c.reordered += 1
+            return []
+        else:
+            out = [data]
+        if r[3] < f.duplicate:
+            out.append(data)
+            c.duplicated += 1
+        delay = f.delay_s + f.jitter_s * r[4]
+        return [(delay, d) for d in out]
+
+
+class Relay:
+    """Start with `start()`; `vehicle_port` is where the vehicle must send."""
+
+    def __init__(self, ground: tuple[str, int], up: Faults = Faults(), down: Faults = Faults(),
+                 seed: int = 0, vehicle_port: int = 0, host: str = "127.0.0.1") -> None:
+        self.ground = ground
+        self.stats = RelayStats()
+        self._up = _Channel(up, seed * 2 + 1, self.stats.up)
+        self._down = _Channel(down, seed * 2 + 2, self.stats.down)
+        self._vs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._vs.bind((host, vehicle_port))
+        self._gs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._gs.bind((host, 0))
+        self._vehicle_port = int(self._vs.getsockname()[1])
+        self._vehicle: tuple[str, int] | None = None
+        self._queue: list[tuple[float, int, socket.socket, bytes, tuple[str, int]]] = []
+        self._n = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._t0 = time.monotonic()
+
+    @property
+    def vehicle_port(self) -> int:
+        return self._vehicle_port
+
+    def start(self) -> Relay:
+        self._t0 = time.monotonic()
+        self._thread = threading.Thread(target=self._run, name="relay", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._vs.close()
+        self._gs.close()
+
+    def __enter__(self) -> Relay:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def stats_json(self) -> str:
+        return json.dumps({"relay": self.stats.to_dict(), "ground": list(self.ground),
+                           "vehicle_port": self.vehicle_port})
+
+    def _run(self) -> None:
+        socks = [self._vs, self._gs]
+        while not self._stop.is_set():
+            now = time.monotonic()
+            while self._queue and self._queue[0][0] <= now:
+                _, _, sock, data, addr = heapq.heappop(self._queue)
+                try:
+                    sock.sendto(data, addr)
+                except OSError:
+                    pass
+            wait = 0.05 if not self._queue else max(0.0, min(0.05, self._queue[0][0] - now))
+            try:
+                ready, _, _ = select.select(socks, [], [], wait)
+            except (OSError, ValueError):
+                return
+            for sock in ready:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except OSError:
+                    continue
+                t_rel = time.monotonic() - self._t0
+                if sock is self._vs:
+                    self._vehicle = addr
+                    self._push(self._down.decide(data, t_rel), self._gs, self.ground,
+                               self.stats.down)
+                elif self._vehicle is None:
+                    self.stats.up.received += 1
+                    self.stats.up.dropped_no_peer += 1
+                else:
+                    self._push(self._up.decide(data, t_rel), self._vs, self._vehicle,
+                               self.stats.up)
+
+    def _push(self, sends, sock, addr, counters: Counters) -> None:
+        now = time.monotonic()
+        for delay, data in sends:
+            self._n += 1
+            counters.forwarded += 1
+            heapq.heappush(self._queue, (now + delay, self._n, sock, data, addr))
+
+
+def parse_outage(text: str) -> tuple[float, float]:
+    """"START,DURATION" in seconds; DURATION "inf" for a permanent outage."""
+    start, _, dur = text.partition(",")
+    value = (float(start), math.inf if dur.strip() in ("inf", "forever") else float(dur))
+    if not all(math.isfinite(v) or v == math.inf for v in value):
+        raise ValueError(text)
+    return value

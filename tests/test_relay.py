@@ -1,0 +1,104 @@
+"""The fault-injecting relay: real UDP on 127.0.0.1, the real SITL behind it."""
+
+import json
+import math
+import subprocess
+import sys
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from ras_mav.relay import Counters, Faults, Relay, _Channel
+from sim import SitlConfig, SitlServer
+from sim.testing import free_udp_port
+
+
+def test_same_seed_same_decisions_and_rates_near_the_settings():
+    faults = Faults(loss=0.2, duplicate=0.1, reorder=0.05, delay_s=0.01, jitter_s=0.02)
+    runs = []
+    for _ in range(2):
+        ch = _Channel(faults, seed=5, counters=Counters())
+        runs.append([ch.decide(bytes([i % 256]), 0.0) for i in range(5000)])
+    assert runs[0] == runs[1]
+    c = Counters()
+    ch = _Channel(faults, seed=6, counters=c)
+    for _ in range(20_000):
+        ch.decide(b"x", 0.0)
+    assert c.received == 20_000
+    assert c.lost_random / c.received == pytest.approx(0.2, abs=0.02)
+    assert c.duplicated / c.received == pytest.approx(0.08, abs=0.02)  # of the 80 % kept
+
+
+def test_bursts_and_outages():
+    c = Counters()
+    ch = _Channel(Faults(burst_enter=0.02, burst_exit=0.25), seed=1, counters=c)
+    lost = [not ch.decide(b"x", 0.0) for _ in range(20_000)]
+    runs = "".join("1" if x else "0" for x in lost).split("0")
+    mean_burst = sum(len(r) for r in runs if r) / max(1, sum(1 for r in runs if r))
+    assert mean_burst == pytest.approx(4.0, rel=0.25)  # geometric, mean 1 / burst_exit
+    c2 = Counters()
+    ch2 = _Channel(Faults(outages=((1.0, 0.5), (3.0, math.inf))), seed=1, counters=c2)
+    assert ch2.decide(b"x", 0.9) and not ch2.decide(b"x", 1.2) and ch2.decide(b"x", 1.6)
+    assert not ch2.decide(b"x", 1e6)
+    assert c2.lost_outage == 2
+
+
+def test_sitl_through_the_relay_with_loss_and_an_outage():
+    gcs_port = free_udp_port()
+    link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
+    relay = Relay(("127.0.0.1", gcs_port), down=Faults(loss=0.3, outages=((1.5, 1.0),)),
+                  seed=3).start()
+    srv = SitlServer(SitlConfig(listen_port=0, targets=[("127.0.0.1", relay.vehicle_port)]))
+    try:
+        srv.start()
+        assert link.wait_heartbeat(timeout=5) is not None
+        got, gap_max, last = 0, 0.0, time.monotonic()
+        t_end = time.monotonic() + 4.0
+        while time.monotonic() < t_end:
+            m = link.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
+            if m is not None:
+                now = time.monotonic()
+                gap_max, last, got = max(gap_max, now - last), now, got + 1
+        # The ground still commands the vehicle through the relay (uplink is clean).
+        link.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
+    finally:
+        srv.stop()
+        relay.stop()
+        link.close()
+    d = relay.stats.down
+    assert d.lost_outage > 0 and d.lost_random > 0
+    assert d.received == d.forwarded + d.lost_random + d.lost_outage + d.lost_burst \
+        - d.duplicated
+    assert gap_max >= 0.9  # the one-second outage shows as a gap in telemetry
+    assert got > 20
+    assert ack is not None and ack.command == 400
+    assert relay.stats.up.received >= 1
+
+
+def test_cli_relay_runs_and_reports_counters(tmp_path):
+    stats = tmp_path / "relay.json"
+    r = subprocess.run([sys.executable, "-m", "ras_mav", "relay", "--ground",
+                        f"127.0.0.1:{free_udp_port()}", "--fault", "both:loss=0.1",
+                        "--fault", "up:outage=0,inf", "--duration", "0.5", "--stats-json",
+                        str(stats)], capture_output=True, text=True, timeout=20)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("relay: ready vehicle_port=")
+    data = json.loads(stats.read_text())
+    assert set(data) == {"ground_to_vehicle", "vehicle_to_ground"}
+
+
+@pytest.mark.parametrize("args", [
+    ["--ground", "nowhere"],
+    ["--ground", "127.0.0.1:99999"],
+    ["--ground", "127.0.0.1:14540", "--fault", "sideways:loss=0.1"],
+    ["--ground", "127.0.0.1:14540", "--fault", "up:loss=1.5"],
+    ["--ground", "127.0.0.1:14540", "--fault", "up:speed=3"],
+    ["--ground", "127.0.0.1:14540", "--fault", "up:outage=abc"],
+])
+def test_cli_relay_bad_arguments_exit_2(args):
+    r = subprocess.run([sys.executable, "-m", "ras_mav", "relay", *args, "--duration", "0.1"],
+                       capture_output=True, text=True, timeout=20)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
