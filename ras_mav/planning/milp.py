@@ -1,0 +1,254 @@
+"""Mixed-integer model of reach-avoid-stay over a fixed horizon, shared by the MILP planners.
+
+Richards & How, "Aircraft trajectory planning with collision avoidance using mixed integer
+linear programming" (ACC 2002): per unsafe box and per step, a binary choice of one of the
+box's four half-planes (big-M). Continuous-time safety comes from a sufficient linear
+condition: both ends of a step lie on the same side of the box inflated by
+u_max tau²/8, the largest gap between a step's parabola and its chord.
+
+The model at horizon N: samples x_0..x_{N+1}, inputs u_0..u_N; x_N in the target set with
+p_N + v_N tau/2 inside the target box (the holdable part: one full-braking step stops it
+inside), and x_{N+1} at rest. Solved with SciPy's HiGHS (`scipy.optimize.milp`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse import coo_matrix
+
+from ras_mav.model import Box, Problem
+from ras_mav.plan import Plan
+
+_SIDES = 4  # left of x_lo, right of x_hi, below y_lo, above y_hi
+_SOLVER_SLACK = 1e-6  # field units kept inside every bound, above HiGHS's 1e-7 tolerance
+
+
+@dataclass
+class MilpOutcome:
+    """status: "feasible", "infeasible" or "timeout"; inputs (N+1, 2) when feasible."""
+
+    status: str
+    inputs: np.ndarray | None
+    solve_time_s: float
+    n_binaries: int
+
+
+def chord_gap(problem: Problem) -> float:
+    """Largest distance between a step's parabola and its chord: u_max tau² / 8."""
+    d = problem.dynamics
+    return d.u_max * d.tau_s**2 / 8.0
+
+
+def solve_horizon(
+    problem: Problem,
+    n_steps: int,
+    boxes: Sequence[Box] | None = None,
+    allowed: np.ndarray | None = None,
+    time_limit_s: float | None = None,
+    x0: np.ndarray | None = None,
+    stop_anywhere: bool = False,
+    step_s: np.ndarray | None = None,
+    field_gap: bool = True,
+) -> MilpOutcome:
+    """Is there a chord-safe plan that reaches Xt (holdably) at sample `n_steps`?
+
+    boxes: the boxes to avoid (default: the problem's margin-inflated boxes), each inflated
+    again by the chord gap. allowed, bool (n_boxes, 4) or (n_steps, n_boxes, 4), masks the
+    half-planes a step may use (a route restriction); None allows all. stop_anywhere:
+    instead of the target, require rest at sample n_steps + 1 anywhere in the field (the
+    "can it stop" question).
+    step_s (n_steps,): the duration of each step (a multi-rate model; default all tau); the
+    last, braking step always lasts tau. field_gap: keep samples after the first that far
+    (the chord gap) inside the field, so that no parabola bulges out of it.
+    """
+    t0 = time.perf_counter()
+    dyn, f = problem.dynamics, problem.field
+    n = n_steps
+    durations = np.full(n + 1, dyn.tau_s)
+    if step_s is not None:
+        durations[:n] = step_s
+    boxes = list(problem.planning_boxes if boxes is None else boxes)
+    ns = n + 2  # samples
+    nu = n + 1  # inputs
+    # variable layout: states (ns, 4), inputs (nu, 2), binaries (n, nb, 4)
+    n_state, n_in = 4 * ns, 2 * nu
+    nb = len(boxes)
+    if allowed is None:
+        mask = np.ones((n, nb, _SIDES), bool)
+    else:
+        mask = np.broadcast_to(np.asarray(allowed, bool), (n, nb, _SIDES)).copy()
+    bin_index = -np.ones((n, nb, _SIDES), dtype=np.int64)
+    n_bin = int(mask.sum())
+    bin_index[mask] = n_state + n_in + np.arange(n_bin)
+    n_var = n_state + n_in + n_bin
+
+    def sv(k: int, i: int) -> int:
+        return 4 * k + i
+
+    def uv(k: int, i: int) -> int:
+        return n_state + 2 * k + i
+
+    lo = np.full(n_var, -np.inf)
+    hi = np.full(n_var, np.inf)
+    e = _SOLVER_SLACK  # so that re-simulated round-off never crosses a bound
+    step_gap = dyn.u_max * durations**2 / 8.0 if field_gap else np.zeros(n + 1)
+    for k in range(ns):  # a sample's gap: the larger of its two steps' chord gaps
+        fg = e + float(max(step_gap[max(k - 1, 0)], step_gap[min(k, n)]))
+        lo[sv(k, 0)], hi[sv(k, 0)] = f.x_lo + fg, f.x_hi - fg
+        lo[sv(k, 2)], hi[sv(k, 2)] = f.y_lo + fg, f.y_hi - fg
+        for i in (1, 3):
+            lo[sv(k, i)], hi[sv(k, i)] = -dyn.v_max, dyn.v_max
+    start = problem.x0 if x0 is None else x0
+    for i in range(4):
+        lo[sv(0, i)] = hi[sv(0, i)] = float(start[i])
+    lo[n_state:n_state + n_in] = -dyn.u_max
+    hi[n_state:n_state + n_in] = dyn.u_max
+    lo[n_state + n_in:] = 0.0
+    hi[n_state + n_in:] = 1.0
+    for i in (1, 3):
+        lo[sv(n + 1, i)] = hi[sv(n + 1, i)] = 0.0
+    if not stop_anywhere:
+        tb, vt = problem.target.box, problem.target.v_tol
+        for k in (n, n + 1):
+            lo[sv(k, 0)] = max(lo[sv(k, 0)], tb.x_lo + e)
+            hi[sv(k, 0)] = min(hi[sv(k, 0)], tb.x_hi - e)
+            lo[sv(k, 2)] = max(lo[sv(k, 2)], tb.y_lo + e)
+            hi[sv(k, 2)] = min(hi[sv(k, 2)], tb.y_hi - e)
+        for i in (1, 3):
+            lo[sv(n, i)], hi[sv(n, i)] = max(lo[sv(n, i)], -vt + e), min(hi[sv(n, i)], vt - e)
+        if np.any(lo > hi):
+            return MilpOutcome("infeasible", None, time.perf_counter() - t0, n_bin)
+
+    rows: list[int] = []
+    cols: list[int] = []
+    vals: list[float] = []
+    c_lo: list[float] = []
+    c_hi: list[float] = []
+
+    def add(entries: list[tuple[int, float]], lo_: float, hi_: float) -> None:
+        r = len(c_lo)
+        for col, val in entries:
+            rows.append(r)
+            cols.append(col)
+            vals.append(val)
+        c_lo.append(lo_)
+        c_hi.append(hi_)
+
+    for k in range(nu):  # dynamics, per axis: p' = p + v tau + u h, v' = v + u tau
+        tau, h = float(durations[k]), 0.5 * float(durations[k]) ** 2
+        for axis, (ip, iv) in enumerate(((0, 1), (2, 3))):
+            add([(sv(k + 1, ip), 1.0), (sv(k, ip), -1.0), (sv(k, iv), -tau), (uv(k, axis), -h)],
+                0.0, 0.0)
+            add([(sv(k + 1, iv), 1.0), (sv(k, iv), -1.0), (uv(k, axis), -tau)], 0.0, 0.0)
+    big_m = 2.0 * max(f.x_hi - f.x_lo, f.y_hi - f.y_lo) + 2.0
+    gaps = dyn.u_max * durations**2 / 8.0
+    for j, box in enumerate(boxes):
+        for k in range(n):
+            b = box.inflated(float(gaps[k]))
+            # side s: sign * p[axis] <= sign * level  (left: px <= x_lo; right: -px <= -x_hi)
+            sides = ((0, 1.0, b.x_lo), (0, -1.0, -b.x_hi), (2, 1.0, b.y_lo), (2, -1.0, -b.y_hi))
+            used = [int(bin_index[k, j, s]) for s in range(_SIDES) if mask[k, j, s]]
+            if not used:
+                return MilpOutcome("infeasible", None, time.perf_counter() - t0, n_bin)
+            add([(c, 1.0) for c in used], 1.0, np.inf)
+            for s, (ip, sign, level) in enumerate(sides):
+                bi = int(bin_index[k, j, s])
+                if bi < 0:
+                    continue
+                for kk in (k, k + 1):  # sign*p + M b <= level + M
+                    add([(sv(kk, ip), sign), (bi, big_m)], -np.inf, level - e + big_m)
+    a = coo_matrix((vals, (rows, cols)), shape=(len(c_lo), n_var)).tocsr()
+    integrality = np.zeros(n_var)
+    integrality[n_state + n_in:] = 1
+    options = {"disp": False, "presolve": True}
+    if time_limit_s is not None:
+        options["time_limit"] = max(time_limit_s, 1e-3)
+    res = milp(
+        c=np.zeros(n_var), constraints=LinearConstraint(a, c_lo, c_hi),
+        integrality=integrality, bounds=Bounds(lo, hi), options=options,
+    )
+    elapsed = time.perf_counter() - t0
+    if res.status == 0 and res.x is not None:
+        u = res.x[n_state:n_state + n_in].reshape(nu, 2)
+        return MilpOutcome("feasible", np.clip(u, -dyn.u_max, dyn.u_max), elapsed, n_bin)
+    if res.status == 2:
+        return MilpOutcome("infeasible", None, elapsed, n_bin)
+    if res.status == 1 and res.x is not None:  # time limit with an incumbent
+        u = res.x[n_state:n_state + n_in].reshape(nu, 2)
+        return MilpOutcome("feasible", np.clip(u, -dyn.u_max, dyn.u_max), elapsed, n_bin)
+    return MilpOutcome("timeout", None, elapsed, n_bin)
+
+
+def axis_lower_bound(problem: Problem, x0: np.ndarray | None = None) -> int:
+    """The obstacle-free minimum N (exact per axis: the boxes removed, everything else kept).
+
+    Searched with the same model without boxes (an LP, the axes independent), upward from
+    the continuous-time bound.
+    """
+    start = problem.x0 if x0 is None else x0
+    dyn, tb = problem.dynamics, problem.target.box
+    t_x = _free_time(float(start[0]), float(start[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max)
+    t_y = _free_time(float(start[2]), float(start[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max)
+    n = max(0, int(np.floor(max(t_x, t_y) / dyn.tau_s)) - 1)
+    while solve_horizon(problem, n, boxes=[], x0=start).status != "feasible":
+        n += 1
+    return n
+
+
+def _free_time(p: float, v: float, lo: float, hi: float, a: float, vmax: float) -> float:
+    """Continuous-time minimum time to come to rest inside [lo, hi] (a lower bound)."""
+    stop = p + v * abs(v) / (2 * a)
+    if lo <= stop <= hi:
+        return abs(v) / a
+    goal = lo if stop < lo else hi
+    d = goal - p
+    sgn = 1.0 if d > 0 else -1.0
+    v1 = sgn * v  # speed toward the goal (may be negative)
+    dist = abs(d)
+    # accelerate to peak vp then brake: (vp² - v1²)/2a + vp²/2a = dist
+    vp = np.sqrt(max((2 * a * dist + v1 * v1) / 2.0, 0.0))
+    if vp <= vmax:
+        return (vp - v1) / a + vp / a
+    t_acc = (vmax - v1) / a
+    d_acc = (vmax * vmax - v1 * v1) / (2 * a)
+    d_dec = vmax * vmax / (2 * a)
+    return t_acc + (dist - d_acc - d_dec) / vmax + vmax / a
+
+
+def expand_inputs(inputs: np.ndarray, step_s: np.ndarray, tau_s: float) -> np.ndarray:
+    """Multi-rate inputs (M, 2) held for step_s (M,) as inputs held for tau each (exact ZOH)."""
+    reps = np.rint(np.asarray(step_s, float) / tau_s).astype(int)
+    return np.repeat(np.asarray(inputs, float).reshape(-1, 2), reps, axis=0)
+
+
+def finish_plan(
+    problem: Problem, inputs: np.ndarray, planner: str, params: dict, stats: dict,
+    seed: int | None = None,
+) -> Plan:
+    """Re-simulate fine inputs (N, 2), make the final braking exact, find reach_index.
+
+    Trailing rest steps are dropped; the last input is recomputed as -v/tau from the
+    re-simulated state so that the plan ends at rest to round-off.
+    """
+    dyn = problem.dynamics
+    inputs = np.asarray(inputs, float).reshape(-1, 2).copy()
+    states = dyn.rollout(problem.x0, inputs)
+    if len(inputs):
+        v = states[-2, [1, 3]]
+        inputs[-1] = np.clip(-v / dyn.tau_s, -dyn.u_max, dyn.u_max)
+    while len(inputs) > 1 and np.all(inputs[-1] == 0) and problem.in_target(states[-2]):
+        inputs = inputs[:-1]
+        states = states[:-1]
+    states = dyn.rollout(problem.x0, inputs)
+    in_xt = [k for k in range(len(states)) if problem.in_target(states[k])]
+    reach = in_xt[0] if in_xt else len(states) - 1
+    return Plan(
+        tau_s=dyn.tau_s, x0=np.asarray(problem.x0, float).copy(), inputs=inputs,
+        states=states, reach_index=int(reach), planner=planner, params=params, seed=seed,
+        stats=stats,
+    )

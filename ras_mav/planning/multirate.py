@@ -1,0 +1,218 @@
+"""Coarse-to-fine minimum-time planner: a multi-rate MILP, then LP time compression.
+
+1. A few fine steps (tau) and then coarse ones (coarse_factor·tau, inputs held): the same
+   big-M MILP as `optimal` (Richards & How, ACC 2002) but with about 1/coarse_factor of
+   the binaries, searched upward in the number of coarse steps. Held inputs are exact fine
+   inputs, and the chord inflation u_max T²/8 of the longer steps keeps them
+   continuous-time safe, so the first coarse solution is already a valid fine plan.
+2. Compression (in the spirit of the time-scaling step of Schouwenaars et al., "Mixed
+   integer programming for multi-vehicle path planning", ECC 2001): the half-plane used
+   by every step of the best plan so far is mapped onto a shorter horizon, each step
+   allowed the sides of its neighbours in time, so that only the switching steps keep a
+   binary; the horizon is bisected between the obstacle-free bound and the best.
+
+Around them: the start is classified first (`feasibility.classify`, infeasible with its
+reason), the clearance margin is a preference (the largest of a ladder of margins that
+works is used and reported), a moving start that the direct search cannot solve is saved
+by its escape stop and planned from rest, and `contingency` lowers the cruise speed until
+every state's failsafe stop is clear (`contingency.contingency_fraction`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from ras_mav.model import DoubleIntegrator, Problem
+from ras_mav.plan import Plan
+from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
+from ras_mav.planning.contingency import contingency_fraction
+from ras_mav.planning.feasibility import classify
+from ras_mav.planning.milp import (
+    axis_lower_bound,
+    chord_gap,
+    expand_inputs,
+    finish_plan,
+    solve_horizon,
+)
+from ras_mav.planning.registry import PlannerSpec, register
+
+NAME = "multirate"
+_MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin
+_CONTINGENCY_SPEEDS = (1.0, 0.7, 0.5, 0.35, 0.25)  # fractions of v_max tried in turn
+
+
+@dataclass(frozen=True)
+class MultirateParams:
+    """Defaults suit the paper's field (tau = 0.1 s, 5×5 field)."""
+
+    margin: float = 0.0  # preferred clearance (field units, >= 0); falls back toward 0
+    coarse_factor: int = 5  # coarse step = coarse_factor * tau, integer >= 1
+    head_steps: int = 5  # fine steps before the coarse ones, >= 0
+    slack: float = 1.0  # first coarse horizon = slack * obstacle-free bound, >= 1
+    window: int = 2  # compression: a step may use its neighbours' sides within +-window
+    contingency: bool = False  # require a clear failsafe stop (1 s coast, brake) everywhere
+    coast_s: float = 1.0  # the failsafe's coast before braking (s, >= 0)
+    milp_time_limit_s: float = 2.0  # per MILP solve (s, > 0)
+    compress_time_limit_s: float = 0.3  # per compression solve; a time-out ends it (s, > 0)
+    max_steps: int = 400  # give up (TIMEOUT) beyond this many fine steps, >= 1
+
+    def __post_init__(self) -> None:
+        if self.margin < 0:
+            raise ValueError("margin must be >= 0")
+        if self.coarse_factor < 1 or self.head_steps < 0 or self.window < 0:
+            raise ValueError("coarse_factor >= 1, head_steps >= 0, window >= 0")
+        if self.coast_s < 0 or not self.milp_time_limit_s > 0 or self.max_steps < 1:
+            raise ValueError("coast_s >= 0, milp_time_limit_s > 0, max_steps >= 1")
+
+
+def solve(
+    problem: Problem, params: MultirateParams, rng: np.random.Generator, stop: StopCondition
+) -> PlanResult:
+    """Plan; `rng` is unused (the method is deterministic) but kept for the contract."""
+    t0 = time.perf_counter()
+    reason = start_problem(problem)
+    if reason:
+        return PlanResult(PlanStatus.INVALID_START, None, message=reason)
+    feas = classify(problem, params.milp_time_limit_s)
+    stats: dict = {"feasibility": feas.test, "feasibility_reason": feas.reason}
+    if feas.status == "infeasible":
+        stats["planning_time_s"] = time.perf_counter() - t0
+        return PlanResult(PlanStatus.INFEASIBLE, None, None, stats, feas.reason)
+    preferred = problem.margin if params.margin == 0 else params.margin
+    speeds = _CONTINGENCY_SPEEDS if params.contingency else (1.0,)
+    best: tuple[Plan, float, float, float] | None = None  # plan, margin, speed, fraction
+    for fraction_v in speeds:
+        for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
+            if stop.expired(0):
+                break
+            plan = _plan(problem.with_margin(m), params, fraction_v, feas.escape, stop)
+            if plan is None:
+                continue
+            frac = (contingency_fraction(problem, plan, params.coast_s)
+                    if params.contingency else None)
+            if best is None or (frac is not None and frac > best[3]):
+                best = (plan, m, fraction_v, frac)
+            break
+        if best is not None and (not params.contingency or best[3] >= 1.0):
+            break
+    elapsed = time.perf_counter() - t0
+    stats["planning_time_s"] = elapsed
+    if best is None:
+        return PlanResult(PlanStatus.TIMEOUT, None, None, stats,
+                          "no plan found within the step and time limits")
+    plan, m, fraction_v, frac = best
+    stats.update(margin_used=m, margin_preferred=preferred, contingency_fraction=frac,
+                 cruise_speed=fraction_v * problem.dynamics.v_max, n_steps=plan.n_steps)
+    plan.stats = {**plan.stats, **stats}
+    plan.params = asdict(params)
+    notes = [f"margin {m:g}" + ("" if m == preferred else f" (preferred {preferred:g} "
+                                                          "does not work)")]
+    if params.contingency:
+        notes.append(f"contingency {frac:.0%} at cruise {fraction_v * problem.dynamics.v_max:g}")
+    return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,
+                      "reached and holding; " + ", ".join(notes))
+
+
+def _plan(
+    problem: Problem, params: MultirateParams, fraction_v: float, escape: np.ndarray | None,
+    stop: StopCondition,
+) -> Plan | None:
+    dyn = problem.dynamics
+    if fraction_v < 1.0:
+        slow = DoubleIntegrator(dyn.tau_s, dyn.u_max, dyn.v_max * fraction_v)
+        if np.max(np.abs(problem.x0[[1, 3]])) > slow.v_max:
+            return None
+        problem_v = replace(problem, dynamics=slow)
+    else:
+        problem_v = problem
+    inputs = _direct(problem_v, params, stop)
+    if inputs is None and escape is not None and len(escape):
+        rest = dyn.rollout(problem.x0, escape)[-1]
+        rest[[1, 3]] = 0.0
+        tail = _direct(problem_v.with_start(rest), params, stop)
+        if tail is not None:
+            inputs = np.vstack([escape, tail])
+    if inputs is None:
+        return None
+    plan = finish_plan(problem, inputs, NAME, {}, {})
+    return plan if _self_check(problem, plan) else None
+
+
+def _direct(problem: Problem, params: MultirateParams, stop: StopCondition) -> np.ndarray | None:
+    """Fine inputs (N+1, 2) reaching Xt at sample N and braking, or None."""
+    dyn = problem.dynamics
+    tau, c = dyn.tau_s, params.coarse_factor
+    lb = axis_lower_bound(problem)
+    head = params.head_steps if np.any(problem.x0[[1, 3]] != 0) else 0
+    n_c = max(1, -(-int(np.ceil(params.slack * lb) - head) // c))
+    found = None
+    while head + c * n_c <= params.max_steps and not stop.expired(0):
+        durations = np.array([tau] * head + [c * tau] * n_c)
+        out = solve_horizon(problem, head + n_c, step_s=durations,
+                            time_limit_s=params.milp_time_limit_s)
+        if out.status == "feasible":
+            found = np.vstack([expand_inputs(out.inputs[:-1], durations, tau), out.inputs[-1:]])
+            break
+        n_c += 1
+    if found is None:
+        return None
+    return _compress(problem, found, lb, params)
+
+
+def _compress(problem: Problem, inputs: np.ndarray, lb: int, params: MultirateParams):
+    """Bisect the horizon between lb and the best plan's, reusing its half-plane choices."""
+    dyn = problem.dynamics
+    best = inputs
+    lo, hi = lb - 1, len(inputs) - 1  # hi: reach sample of best (last input brakes)
+    while hi - lo > 1:
+        mid = (lo + hi + 1) // 2 if hi - lo > 2 else hi - 1
+        mask = _sides_mask(problem, dyn.rollout(problem.x0, best), hi, mid, params.window)
+        out = solve_horizon(problem, mid, allowed=mask, time_limit_s=params.compress_time_limit_s)
+        if out.status == "feasible":
+            best, hi = out.inputs, mid
+        else:
+            lo = mid
+    return best
+
+
+def _sides_mask(problem: Problem, states: np.ndarray, n_old: int, n_new: int, window: int):
+    """(n_new, boxes, 4): the sides the old plan's steps use, time-scaled and widened."""
+    gap = chord_gap(problem)
+    boxes = [b.inflated(gap) for b in problem.planning_boxes]
+    old = np.zeros((n_old, len(boxes), 4), bool)
+    for j, b in enumerate(boxes):
+        a, z = states[:n_old], states[1:n_old + 1]
+        clear = np.stack([
+            b.x_lo - np.maximum(a[:, 0], z[:, 0]), np.minimum(a[:, 0], z[:, 0]) - b.x_hi,
+            b.y_lo - np.maximum(a[:, 2], z[:, 2]), np.minimum(a[:, 2], z[:, 2]) - b.y_hi,
+        ], axis=1)
+        old[np.arange(n_old), j, np.argmax(clear, axis=1)] = True
+    new = np.zeros((n_new, len(boxes), 4), bool)
+    scale = n_old / max(n_new, 1)
+    for k in range(n_new):
+        c = int(round(k * scale))
+        new[k] = old[max(0, c - window):min(n_old, c + window + 1)].any(axis=0)
+    return new
+
+
+def _self_check(problem: Problem, plan: Plan) -> bool:
+    """The planner's own check (the verifier is the independent one)."""
+    if not all(problem.state_valid(x) for x in plan.states):
+        return False
+    steps = zip(plan.states[:-1], plan.inputs, strict=True)
+    if not all(problem.step_valid(x, u) for x, u in steps):
+        return False
+    tail = plan.states[plan.reach_index:]
+    return bool(all(problem.in_target(x) for x in tail)
+                and np.max(np.abs(plan.states[-1, [1, 3]])) <= 1e-6)
+
+
+register(
+    PlannerSpec(
+        NAME, solve, MultirateParams,
+        "coarse-to-fine MILP with LP time compression; infeasibility reasons, margin fallback",
+    )
+)
