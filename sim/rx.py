@@ -22,6 +22,8 @@ SYSID = 1
 COMPID = 1
 UNSIGNED_OK = (mav2.MAVLINK_MSG_ID_HEARTBEAT, mav2.MAVLINK_MSG_ID_RADIO_STATUS)
 STATUSTEXT_PERIOD_S = 5.0
+FTP_NAK = 129
+FTP_ERR_FILE_NOT_FOUND = 10
 
 
 class RxHandler:
@@ -62,6 +64,7 @@ class RxHandler:
             mav2.MAVLINK_MSG_ID_SET_MODE: self._set_mode,
             mav2.MAVLINK_MSG_ID_TIMESYNC: self._timesync,
             mav2.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._mission_list,
+            mav2.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._ftp,
         }
 
     # ----- framing
@@ -255,5 +258,23 @@ class RxHandler:
         mtype = getattr(msg, "mission_type", 0)
         reply = self.srv._tx.mission_count_encode(
             msg.get_srcSystem(), msg.get_srcComponent(), 0, mtype
+        )
+        self.srv.send(reply, addr)
+
+    def _ftp(self, msg, addr) -> None:
+        """No MAVLink FTP here: NAK every request so clients fall back to the PARAM protocol."""
+        if not self._for_us(msg.target_system, msg.target_component):
+            return
+        req = bytes(msg.payload)
+        seq = (int.from_bytes(req[0:2], "little") + 1) & 0xFFFF
+        payload = bytearray(251)
+        payload[0:2] = seq.to_bytes(2, "little")
+        payload[2] = req[2]  # session
+        payload[3] = FTP_NAK
+        payload[4] = 1  # size of data: one error code
+        payload[5] = req[3]  # the opcode being answered
+        payload[12] = FTP_ERR_FILE_NOT_FOUND
+        reply = self.srv._tx.file_transfer_protocol_encode(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), list(payload)
         )
         self.srv.send(reply, addr)
