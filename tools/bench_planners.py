@@ -62,11 +62,12 @@ def _pct(xs, q):
 def row(name, runs, n_star):
     """runs: list of (problem, result, seconds)."""
     ok = [r for r in runs if r[1].status is PlanStatus.EXACT_SOLUTION]
-    verified = [r for r in ok if verify(r[0], r[1].plan).ok]
+    good = {i for i, r in enumerate(runs)
+            if r[1].status is PlanStatus.EXACT_SOLUTION and verify(r[0], r[1].plan).ok}
+    verified = [runs[i] for i in sorted(good)]
     times = [r[2] for r in runs]
     dur = [r[1].plan.duration_s for r in verified]
-    ratios = [r[1].plan.n_steps / n_star[i] for i, r in enumerate(runs)
-              if r in verified and n_star.get(i)]
+    ratios = [runs[i][1].plan.n_steps / n_star[i] for i in sorted(good) if n_star.get(i)]
     clear = [verify(r[0], r[1].plan).min_clearance for r in verified]
     cont = [contingency_fraction(r[0], r[1].plan) for r in verified]
     med = statistics.median
