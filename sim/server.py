@@ -107,7 +107,7 @@ class SitlServer:
             raise
         self._truth_file = None
         self._truth_writer = None
-        self._next_truth_s = 0.0
+        self._truth_k = 0  # index of the next truth row, at k / truth_hz vehicle seconds
         self._last_flush_wall = 0.0
         self._last_counters_wall = 0.0
         self._counters_reported: dict[str, int] = {}
@@ -237,9 +237,10 @@ class SitlServer:
         self._truth_file = open(self.config.truth_csv, "w", newline="")  # noqa: SIM115
         self._truth_writer = csv.writer(self._truth_file)
         self._truth_writer.writerow(["t_s", "n", "e", "d", "vn", "ve", "vd", "armed", "mode"])
+        self._write_truth()
 
     def _write_truth(self) -> None:
-        if self._truth_writer is None or self._t_s + 1e-9 < self._next_truth_s:
+        if self._truth_writer is None or self._t_s + 1e-9 < self._truth_k / self.config.truth_hz:
             return
         p, v = self.vehicle.pos_ned_m, self.vehicle.vel_ned_mps
         self._truth_writer.writerow(
@@ -247,7 +248,7 @@ class SitlServer:
             + [f"{x:.5f}" for x in (*p, *v)]
             + [int(self.fc.armed), self.fc.mode.name]
         )
-        self._next_truth_s += 1.0 / self.config.truth_hz
+        self._truth_k += 1
 
     def _physics_step(self) -> None:
         dt = self._dt_s
