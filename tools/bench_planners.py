@@ -130,7 +130,9 @@ def main() -> None:
         rows += ompl_rows(problems, n_star, reps, row)
         note = ""
     except ImportError as exc:
-        note = f"\nOMPL control planners skipped: {exc}\n"
+        note = (f"\nOMPL control planners skipped ({exc}): the adapter module "
+                "tools/bench_ompl.py, with ompl_rows(problems, n_star, reps, row), is not "
+                "written yet.\n")
     print(markdown(rows))
     print(note)
     print("N* from `optimal` in this run; ratio_to_N* = plan steps (incl. the braking step) / "
