@@ -108,8 +108,11 @@ class Link:
 
         return unsubscribe
 
-    def wait_for(self, predicate: Callable[[MavFrame], bool], timeout_s: float) -> MavFrame | None:
-        """The first received frame for which `predicate` holds, or None after timeout_s."""
+    def wait_for(self, predicate: Callable[[MavFrame], bool], timeout_s: float,
+                 send: Any = None) -> MavFrame | None:
+        """The first received frame for which `predicate` holds, or None after timeout_s.
+
+        With `send`, that message is sent after subscribing, so a fast answer is not missed."""
         found: list[MavFrame] = []
         event = threading.Event()
 
@@ -120,6 +123,8 @@ class Link:
 
         unsubscribe = self.subscribe(check)
         try:
+            if send is not None:
+                self.send(send)
             event.wait(timeout_s)
         finally:
             unsubscribe()

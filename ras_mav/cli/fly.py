@@ -1,0 +1,225 @@
+"""`ras-mav fly MISSION|PLAN`: plan (for a mission), verify, compile, fly, record, judge.
+
+`--sitl` runs the built-in SITL as a child process (`python -m sim`) at the mission's start
+with its speed factor and disturbances, and always stops it; `--connect URL` flies a real
+endpoint and refuses to without an explicit [frame] in the mission.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from ras_mav.cli._common import print_json
+from ras_mav.compiler import check_plan_for_mission
+from ras_mav.errors import LinkError, UsageError
+from ras_mav.executive import FlightResult, fly
+from ras_mav.link.transport import open_link
+from ras_mav.mission import Mission, load_mission
+from ras_mav.plan import Plan
+from ras_mav.planning import solve_mission
+from ras_mav.record import Recorder
+from ras_mav.verify import verify
+
+DEFAULT_MISSION = "missions/paper.toml"
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fly", help="fly a mission or plan over MAVLink and record it to MCAP",
+                       description="Plan (when given a mission), verify, compile and fly over "
+                       "MAVLink, record every frame to MCAP, and check the flown track "
+                       "against the spec. Exit 0 flown and satisfied, 1 the flight or the "
+                       "spec failed, 2 bad input.")
+    p.add_argument("source", nargs="?", default=DEFAULT_MISSION,
+                   help=f"mission (.toml) or plan (.json); default {DEFAULT_MISSION}")
+    p.add_argument("--mission", help="the mission a plan.json was made for")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--sitl", action="store_true", help="fly the built-in SITL (default)")
+    where.add_argument("--connect", metavar="URL",
+                       help="pymavlink URL: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+                       "serial device")
+    p.add_argument("--speed", type=float, help="SITL speed factor (default: the mission's)")
+    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4",
+                   help="SITL persona (with --sitl)")
+    p.add_argument("--log", default="out/flight.mcap", help="flight log (default out/flight.mcap)")
+    p.add_argument("--hold", action="store_true", help="hold in the target instead of landing")
+    p.add_argument("--timeout", type=float, default=5.0, help="heartbeat wait, s (default 5)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    mission, plan = _mission_and_plan(args)
+    speed = args.speed if args.speed is not None else mission.flight.speed
+    if not (math.isfinite(speed) and speed > 0):
+        raise UsageError("--speed", "a positive number", args.speed)
+    if args.connect and not mission.frame.explicit:
+        raise UsageError("--connect", "a mission with an explicit [frame] (m_per_unit, "
+                         "origin_ned_m, alt_m) to fly a real endpoint",
+                         f"no complete [frame] in {mission.path}")
+    log = Path(args.log)
+    sitl = None
+    try:
+        if args.connect:
+            url, clock_rate = args.connect, args.speed
+        else:
+            sitl, url = _start_sitl(mission, speed, args.autopilot)
+            clock_rate = speed
+        result = _fly_logged(mission, plan, url, log, args, clock_rate)
+    finally:
+        if sitl is not None:
+            _stop(sitl)
+    _report(result, log, args.json)
+    if result.interrupted:
+        return 130
+    return 0 if result.ok else 1
+
+
+def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
+    src = args.source
+    if src.endswith(".json"):
+        if not args.mission:
+            raise UsageError("--mission", "the mission file that PLAN was made for", "nothing")
+        mission = load_mission(args.mission)
+        plan = Plan.read(src)
+        check_plan_for_mission(mission, plan, src)
+        v = verify(mission.problem, plan)
+        if not v.ok:
+            fv = v.first_violation
+            raise UsageError(src, "a plan that satisfies its mission's spec",
+                             f"{fv.name} fails ({fv.detail})" if fv else "a failing plan")
+        return mission, plan
+    mission = load_mission(src)
+    result = solve_mission(mission)
+    if result.plan is None:
+        raise UsageError(src, "a mission its planner can solve",
+                         f"{result.status.value}: {result.message}")
+    v = verify(mission.problem, result.plan)
+    if not v.ok:
+        fv = v.first_violation
+        raise UsageError(src, "a plan that passes the verifier", fv.name if fv else "failed")
+    print(f"{mission.name}: planned with {mission.planner.name} (seed {mission.planner.seed}), "
+          f"{result.plan.n_steps} steps, verified")
+    return mission, result.plan
+
+
+def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argparse.Namespace,
+                clock_rate: float | None) -> FlightResult:
+    tty = sys.stderr.isatty()
+
+    def progress(line: str) -> None:
+        if line.startswith("["):
+            if tty:
+                sys.stderr.write("\r" + line[:110])
+                sys.stderr.flush()
+        else:
+            if tty:
+                sys.stderr.write("\n")
+            print(line, flush=True)
+
+    rec = Recorder(log).start()
+    try:
+        link = open_link(url, tap=rec.frame)
+        try:
+            return fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
+                       progress=progress, heartbeat_timeout_s=args.timeout)
+        except LinkError as exc:
+            rec.log(f"error: {exc}", 4)
+            raise
+        finally:
+            link.close()
+            if tty:
+                sys.stderr.write("\n")
+    finally:
+        rec.close()
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _start_sitl(mission: Mission, speed: float, autopilot: str) -> tuple[subprocess.Popen, str]:
+    """`python -m sim` at the mission's start (on the ground), sending to a fresh port."""
+    port = _free_udp_port()
+    x0 = mission.problem.x0
+    n, e, _ = mission.frame.to_ned(x0[[0, 2]])
+    d = mission.flight.disturbances
+    cmd = [sys.executable, "-m", "sim", "--autopilot", autopilot, "--speed", f"{speed:g}",
+           "--listen", "0", "--target", f"127.0.0.1:{port}", "--start", f"{n:.6f},{e:.6f},0",
+           "--seed", str(d.seed)]
+    if any(d.wind_ne_mps2):
+        cmd += ["--wind", f"{d.wind_ne_mps2[0]:g},{d.wind_ne_mps2[1]:g}"]
+    if d.gust_mps2:
+        cmd += ["--gust", f"{d.gust_mps2:g}"]
+    if d.noise_pos_m:
+        cmd += ["--noise-pos", f"{d.noise_pos_m:g}"]
+    if d.noise_vel_mps:
+        cmd += ["--noise-vel", f"{d.noise_vel_mps:g}"]
+    if d.lag_s:
+        cmd += ["--lag-s", f"{d.lag_s:g}"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    ready: list[str] = []
+
+    def read_ready() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if not ready and line.startswith("sitl: ready"):
+                ready.append(line.strip())
+        # keep draining so the child never blocks on a full pipe
+
+    threading.Thread(target=read_ready, daemon=True).start()
+    deadline = time.monotonic() + 15.0
+    while not ready and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    if not ready:
+        err = proc.stderr.read() if proc.poll() is not None and proc.stderr else ""
+        _stop(proc)
+        raise LinkError(f"the built-in SITL did not start ({err.strip().splitlines()[-1:]})")
+    print(f"sitl: started (speed {speed:g}, {autopilot}), link udpin:127.0.0.1:{port}")
+    return proc, f"udpin:127.0.0.1:{port}"
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(5.0)
+        except (subprocess.TimeoutExpired, ProcessLookupError):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait(5.0)
+    for pipe in (proc.stdout, proc.stderr):
+        if pipe is not None:
+            try:
+                pipe.close()
+            except OSError:
+                pass
+
+
+def _report(result: FlightResult, log: Path, as_json: bool) -> None:
+    if as_json:
+        print_json({**result.to_dict(), "log": str(log)})
+        return
+    print(f"flight: {'completed' if result.completed else 'ABORTED'}: {result.reason}")
+    if result.stream is not None:
+        print(f"  {len(result.stream)} setpoints at {result.stream.rate_hz:g} Hz, stretch "
+              f"{result.stream.stretch:g}, skipped {result.skipped_setpoints}, max tracking "
+              f"error {result.max_track_error_m:.3f} m")
+    if result.verdict is not None:
+        print(f"  flown verdict: {'SATISFIED' if result.verdict.ok else 'FAILED'}")
+        for line in result.verdict.summary_lines():
+            print("  " + line)
+    print(f"  log {log}")

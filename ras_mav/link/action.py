@@ -1,0 +1,89 @@
+"""Action: arm, disarm, set_mode, takeoff, land, each a COMMAND_LONG answered by COMMAND_ACK."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ras_mav.link import _protocol as P
+from ras_mav.link.telemetry import Telemetry
+from ras_mav.link.transport import Link
+
+_NAMES = {P.CMD_COMPONENT_ARM_DISARM: "arm/disarm", P.CMD_DO_SET_MODE: "set mode",
+          P.CMD_NAV_TAKEOFF: "takeoff", P.CMD_NAV_LAND: "land",
+          P.CMD_REQUEST_MESSAGE: "request message",
+          P.CMD_SET_MESSAGE_INTERVAL: "set message interval"}
+
+
+@dataclass(frozen=True)
+class ActionResult:
+    """The vehicle's answer to one command: ACCEPTED, DENIED, ..., or TIMEOUT (no answer)."""
+
+    what: str
+    result: str
+
+    @property
+    def ok(self) -> bool:
+        return self.result in ("ACCEPTED", "IN_PROGRESS")
+
+    def __str__(self) -> str:
+        return f"{self.what}: {self.result.lower().replace('_', ' ')}"
+
+
+class Action:
+    """Commands to one vehicle; its identity and mode names come from telemetry."""
+
+    def __init__(self, link: Link, telemetry: Telemetry, timeout_s: float = 1.0,
+                 retries: int = 3) -> None:
+        self.link, self.telemetry = link, telemetry
+        self.timeout_s, self.retries = timeout_s, retries
+
+    def command(self, cmd: int, *params: float, what: str | None = None) -> ActionResult:
+        """Send COMMAND_LONG (resent with a rising confirmation) until an ACK or time-out."""
+        ident = self.telemetry.identity
+        what = what or _NAMES.get(cmd, f"command {cmd}")
+        if ident is None:
+            return ActionResult(what, "TIMEOUT")
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        for confirmation in range(self.retries):
+            msg = self.link.mav.command_long_encode(ident.sysid, ident.compid, cmd,
+                                                    confirmation, *p)
+            ack = self.link.wait_for(
+                lambda f: f.name == "COMMAND_ACK" and f.msg.command == cmd
+                and f.sysid == ident.sysid, self.timeout_s, send=msg)
+            if ack is not None:
+                return ActionResult(what, P.RESULT_NAMES.get(ack.msg.result,
+                                                             f"RESULT_{ack.msg.result}"))
+        return ActionResult(what, "TIMEOUT")
+
+    def arm(self) -> ActionResult:
+        return self.command(P.CMD_COMPONENT_ARM_DISARM, 1.0, what="arm")
+
+    def disarm(self) -> ActionResult:
+        return self.command(P.CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm")
+
+    def set_mode(self, name: str) -> ActionResult:
+        modes = self.telemetry.modes
+        return self.command(P.CMD_DO_SET_MODE, *modes.set_mode_params(name),
+                            what=f"set mode {name}")
+
+    def hold(self) -> ActionResult:
+        return self.set_mode(self.telemetry.modes.hold)
+
+    def takeoff(self, height_m: float) -> ActionResult:
+        """Climb to height_m above home (PX4 wants AMSL in param 7, ArduPilot relative)."""
+        ident = self.telemetry.identity
+        if ident is not None and ident.autopilot == P.MAV_AUTOPILOT_PX4:
+            home = self.telemetry.home_alt_m
+            alt = home + height_m if home is not None else math.nan
+        else:
+            alt = height_m
+        return self.command(P.CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan,
+                            alt, what="takeoff")
+
+    def land(self) -> ActionResult:
+        return self.command(P.CMD_NAV_LAND, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan,
+                            math.nan, what="land")
+
+    def request_message(self, msgid: int) -> ActionResult:
+        return self.command(P.CMD_REQUEST_MESSAGE, float(msgid))

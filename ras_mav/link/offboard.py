@@ -1,0 +1,182 @@
+"""Offboard: owns the setpoint clock; prime, start, stream on the vehicle's clock, hold, stop.
+
+One sender thread sends SET_POSITION_TARGET_LOCAL_NED without pause while the facade is
+active: a hold setpoint at `resend_hz` (vehicle time) between streams, and a stream's
+setpoints at their own times. Setpoint k of a stream is sent when the vehicle clock reads
+t0 + t_s[k], each time computed from the stream's start, so no error accumulates; a
+setpoint whose time has already passed by more than two periods is skipped (counted), never
+sent late in a burst. PX4's rule is kept here: OFFBOARD is entered only after priming.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ras_mav.link import _protocol as P
+from ras_mav.link.action import Action, ActionResult
+from ras_mav.link.telemetry import Telemetry, VehicleClock
+from ras_mav.link.transport import Link, MavFrame
+from ras_mav.setpoints import DEFAULT_TYPE_MASK, SetpointStream
+
+
+@dataclass
+class Sent:
+    """One setpoint as sent, for the log: stream time, what was sent, and its frame."""
+
+    index: int  # stream index, or -1 for hold setpoints
+    phase: str
+    t_s: float  # stream time (vehicle s since the stream's start), 0 for holds
+    frame: MavFrame
+    pos_ned_m: np.ndarray
+    vel_ned_mps: np.ndarray
+    acc_ned_mps2: np.ndarray
+    feedback_ned_m: np.ndarray
+    type_mask: int
+
+
+Feedback = Callable[[float, np.ndarray], np.ndarray]  # (stream t_s, planned pos) -> offset
+
+
+class Offboard:
+    def __init__(self, link: Link, telemetry: Telemetry, action: Action,
+                 on_sent: Callable[[Sent], None] | None = None, resend_hz: float = 20.0) -> None:
+        self.link, self.telemetry, self.action = link, telemetry, action
+        self.clock: VehicleClock = telemetry.clock
+        self.on_sent = on_sent
+        self.resend_hz = resend_hz
+        self._lock = threading.Lock()
+        self._hold = np.zeros(3)
+        self._hold_phase = "hold"
+        self._stream: SetpointStream | None = None
+        self._stream_t0_s = 0.0
+        self._stream_phase = "stream"
+        self._feedback: Feedback | None = None
+        self._stream_done = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.skipped = 0
+        self.sent = 0
+        self.send_mono_ns: list[int] = []  # send times of stream setpoints (for jitter)
+        self.primed_s = 0.0
+
+    @property
+    def active(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def set_hold(self, pos_ned_m: np.ndarray, phase: str = "hold") -> None:
+        """Between streams, keep sending a position hold at pos_ned_m."""
+        with self._lock:
+            self._hold = np.asarray(pos_ned_m, float).copy()
+            self._hold_phase = phase
+            self._stream = None
+
+    def prime(self, pos_ned_m: np.ndarray, min_s: float = 1.0) -> None:
+        """Start sending (hold at pos) and wait until at least min_s of wall time passed."""
+        self.set_hold(pos_ned_m, "prime")
+        if not self.active:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="ras-mav-offboard",
+                                            daemon=True)
+            self._thread.start()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < min_s or self.sent < 5:
+            time.sleep(0.02)
+        self.primed_s = time.monotonic() - t0
+
+    def start(self) -> ActionResult:
+        """Switch to the offboard mode (OFFBOARD on PX4, GUIDED on ArduPilot); needs prime()."""
+        if not self.active:
+            return ActionResult("start offboard", "NO_SETPOINT_SET")
+        return self.action.set_mode(self.telemetry.modes.offboard)
+
+    def stream(self, stream: SetpointStream, t0_vehicle_s: float,
+               feedback: Feedback | None = None, phase: str = "stream") -> None:
+        """Begin streaming at vehicle time t0 (returns at once; see wait_stream)."""
+        with self._lock:
+            self._stream = stream
+            self._stream_t0_s = t0_vehicle_s
+            self._stream_phase = phase
+            self._feedback = feedback
+            self._stream_done.clear()
+
+    def wait_stream(self, timeout_s: float) -> bool:
+        return self._stream_done.wait(timeout_s)
+
+    def stop(self) -> None:
+        """Stop sending (the autopilot will fail safe if still in offboard)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+
+    # -- sender thread -------------------------------------------------------------------
+    def _send(self, index: int, phase: str, t_s: float, pos: np.ndarray, vel: np.ndarray,
+              acc: np.ndarray, fb: np.ndarray, type_mask: int) -> None:
+        ident = self.telemetry.identity
+        if ident is None:
+            return
+        try:
+            boot_ms = int(max(0.0, self.clock.now()) * 1000) & 0xFFFFFFFF
+        except Exception:
+            boot_ms = 0
+        p = pos + fb
+        msg = self.link.mav.set_position_target_local_ned_encode(
+            boot_ms, ident.sysid, ident.compid, P.MAV_FRAME_LOCAL_NED, type_mask,
+            float(p[0]), float(p[1]), float(p[2]), float(vel[0]), float(vel[1]),
+            float(vel[2]), float(acc[0]), float(acc[1]), float(acc[2]), 0.0, 0.0)
+        frame = self.link.send(msg)
+        self.sent += 1
+        if index >= 0:
+            self.send_mono_ns.append(frame.t_mono_ns)
+        if self.on_sent is not None:
+            self.on_sent(Sent(index, phase, t_s, frame, p, vel, acc, fb, type_mask))
+
+    def _run(self) -> None:
+        zero = np.zeros(3)
+        next_hold = time.monotonic()
+        k = 0
+        current: SetpointStream | None = None
+        while not self._stop.is_set():
+            with self._lock:
+                s, t0, feedback, phase = (self._stream, self._stream_t0_s, self._feedback,
+                                          self._stream_phase)
+                hold, hold_phase = self._hold, self._hold_phase
+            if s is not current:
+                current, k = s, 0
+            if s is None:
+                now = time.monotonic()
+                if now < next_hold:
+                    time.sleep(min(next_hold - now, 0.01))
+                    continue
+                self._send(-1, hold_phase, 0.0, hold, zero, zero, zero, DEFAULT_TYPE_MASK)
+                next_hold = now + 1.0 / (self.resend_hz * self.clock.rate)
+                continue
+            period_s = 1.0 / s.rate_hz
+            due = self.clock.mono_at(t0 + s.t_s[k])
+            wait = due - time.monotonic()
+            if wait > 0:
+                time.sleep(min(wait, 0.01))
+                if wait > 0.01:
+                    continue
+            late_s = (time.monotonic() - due) * self.clock.rate
+            if late_s > 2 * period_s and k < len(s) - 1:
+                self.skipped += 1
+                k += 1
+                continue
+            pos = s.pos_ned_m[k]
+            fb = feedback(float(s.t_s[k]), pos) if feedback is not None else zero
+            self._send(k, phase, float(s.t_s[k]), pos, s.vel_ned_mps[k], s.acc_ned_mps2[k], fb,
+                       s.type_mask)
+            k += 1
+            if k >= len(s):
+                with self._lock:
+                    if self._stream is s:
+                        self._hold = s.pos_ned_m[-1] + fb
+                        self._hold_phase = "stay"
+                        self._stream = None
+                next_hold = time.monotonic()
+                self._stream_done.set()

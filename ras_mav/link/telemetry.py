@@ -1,0 +1,240 @@
+"""Telemetry: the latest VehicleState, the vehicle's identity and clock, and waits on them.
+
+The vehicle's clock is what setpoints are scheduled on: LOCAL_POSITION_NED carries
+time_boot_ms, and the VehicleClock maps it to the ground's monotonic clock (rate = the
+speed factor, offset = the least-delayed sample of the recent ones).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ras_mav.errors import LinkError
+from ras_mav.link import _protocol as P
+from ras_mav.link.transport import Link, MavFrame
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """What the ground side knows of the vehicle at one LOCAL_POSITION_NED."""
+
+    t_s: float  # vehicle clock (time since boot), s
+    t_mono_ns: int  # ground monotonic time of reception
+    pos_ned_m: np.ndarray  # (3,)
+    vel_ned_mps: np.ndarray  # (3,)
+    armed: bool
+    mode: str
+    landed: bool
+
+    def to_dict(self) -> dict:
+        return {"t_s": self.t_s, "t_mono_ns": self.t_mono_ns, "pos_ned_m": self.pos_ned_m,
+                "vel_ned_mps": self.vel_ned_mps, "armed": self.armed, "mode": self.mode,
+                "landed": self.landed}
+
+
+@dataclass
+class Identity:
+    """From the first vehicle HEARTBEAT."""
+
+    sysid: int
+    compid: int
+    autopilot: int
+    vehicle_type: int
+
+    @property
+    def persona(self) -> str:
+        return P.persona_name(self.autopilot)
+
+
+class VehicleClock:
+    """vehicle_s ≈ offset + rate * mono_s; rate is the speed factor (given or estimated)."""
+
+    def __init__(self, rate: float | None = None) -> None:
+        self.given_rate = rate
+        self._samples: deque[tuple[float, float]] = deque(maxlen=400)
+        self._lock = threading.Lock()
+
+    def add(self, mono_s: float, vehicle_s: float) -> None:
+        with self._lock:
+            if self._samples and vehicle_s < self._samples[-1][1] - 1.0:
+                self._samples.clear()  # the vehicle rebooted
+            self._samples.append((mono_s, vehicle_s))
+
+    @property
+    def ready(self) -> bool:
+        return len(self._samples) >= 2
+
+    @property
+    def rate(self) -> float:
+        if self.given_rate:
+            return self.given_rate
+        with self._lock:
+            if len(self._samples) < 2:
+                return 1.0
+            (w0, v0), (w1, v1) = self._samples[0], self._samples[-1]
+        return (v1 - v0) / (w1 - w0) if w1 - w0 > 0.5 else 1.0
+
+    def offset(self) -> float:
+        rate = self.rate
+        with self._lock:
+            recent = list(self._samples)[-60:]
+        if not recent:
+            raise LinkError("no vehicle time yet (no LOCAL_POSITION_NED received)")
+        return max(v - rate * w for w, v in recent)
+
+    def now(self) -> float:
+        """The vehicle's time now, s."""
+        return self.offset() + self.rate * time.monotonic()
+
+    def mono_at(self, vehicle_s: float) -> float:
+        """The ground monotonic time (s) at which the vehicle's clock reads vehicle_s."""
+        return (vehicle_s - self.offset()) / self.rate
+
+
+@dataclass
+class _Latest:
+    armed: bool = False
+    mode: str = ""
+    custom_mode: int | None = None
+    landed: bool = True
+    sensors_ok: bool | None = None
+    home_alt_m: float | None = None
+    state: VehicleState | None = None
+    params: dict[str, float] = field(default_factory=dict)
+
+
+class Telemetry:
+    """Subscribes to a Link; thread-safe reads of the latest state and waits for changes."""
+
+    def __init__(self, link: Link, clock: VehicleClock | None = None,
+                 on_state: Callable[[VehicleState], None] | None = None,
+                 on_statustext: Callable[[str, int], None] | None = None) -> None:
+        self.link = link
+        self.clock = clock or VehicleClock()
+        self.identity: Identity | None = None
+        self.modes = P.PX4_MODES
+        self._on_state = on_state
+        self._on_text = on_statustext
+        self._latest = _Latest()
+        self._cond = threading.Condition()
+        self.last_heartbeat_mono_ns: int | None = None
+        self._unsub = link.subscribe(self._on_frame)
+
+    def close(self) -> None:
+        self._unsub()
+
+    # -- reads ---------------------------------------------------------------------------
+    @property
+    def state(self) -> VehicleState | None:
+        return self._latest.state
+
+    @property
+    def mode(self) -> str:
+        return self._latest.mode
+
+    @property
+    def armed(self) -> bool:
+        return self._latest.armed
+
+    @property
+    def sensors_ok(self) -> bool | None:
+        return self._latest.sensors_ok
+
+    @property
+    def home_alt_m(self) -> float | None:
+        return self._latest.home_alt_m
+
+    def param(self, name: str) -> float | None:
+        return self._latest.params.get(name)
+
+    def heartbeat_age_s(self) -> float:
+        t = self.last_heartbeat_mono_ns
+        return float("inf") if t is None else (time.monotonic_ns() - t) / 1e9
+
+    # -- waits ---------------------------------------------------------------------------
+    def wait(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> bool:
+        """Wait until predicate(self) holds (re-checked on every update); False on timeout."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while not predicate(self):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(min(left, 0.1))
+        return True
+
+    def wait_heartbeat(self, timeout_s: float) -> Identity:
+        if not self.wait(lambda t: t.identity is not None, timeout_s):
+            raise LinkError(f"{self.link.url}: no heartbeat from a vehicle within {timeout_s:g} s")
+        assert self.identity is not None
+        return self.identity
+
+    def request_param(self, name: str, timeout_s: float = 1.5) -> float | None:
+        ident = self.identity
+        if ident is None:
+            return None
+        for _ in range(2):
+            frame = self.link.wait_for(
+                lambda f: f.name == "PARAM_VALUE" and _param_id(f.msg.param_id) == name,
+                timeout_s, send=self.link.mav.param_request_read_encode(
+                    ident.sysid, ident.compid, name.encode("ascii"), -1))
+            if frame is not None:
+                return float(frame.msg.param_value)
+        return None
+
+    # -- reader thread -------------------------------------------------------------------
+    def _on_frame(self, frame: MavFrame) -> None:
+        msg, name = frame.msg, frame.name
+        latest = self._latest
+        if name == "HEARTBEAT":
+            if msg.type in (P.MAV_TYPE_GCS, P.MAV_TYPE_ONBOARD_CONTROLLER) or \
+                    msg.autopilot == P.MAV_AUTOPILOT_INVALID:
+                return
+            if self.identity is None:
+                self.identity = Identity(frame.sysid, frame.compid, msg.autopilot, msg.type)
+                self.modes = P.mode_map(msg.autopilot)
+            elif frame.sysid != self.identity.sysid:
+                return
+            self.last_heartbeat_mono_ns = frame.t_mono_ns
+            latest.armed = bool(msg.base_mode & P.MAV_MODE_FLAG_SAFETY_ARMED)
+            latest.custom_mode = msg.custom_mode
+            latest.mode = self.modes.name_of(msg.custom_mode)
+        elif self.identity is None or frame.sysid != self.identity.sysid:
+            return
+        elif name == "LOCAL_POSITION_NED":
+            t_s = msg.time_boot_ms / 1000.0
+            self.clock.add(frame.t_mono_ns / 1e9, t_s)
+            st = VehicleState(t_s, frame.t_mono_ns, np.array([msg.x, msg.y, msg.z]),
+                              np.array([msg.vx, msg.vy, msg.vz]), latest.armed, latest.mode,
+                              latest.landed)
+            latest.state = st
+            if self._on_state is not None:
+                self._on_state(st)
+        elif name == "EXTENDED_SYS_STATE":
+            latest.landed = msg.landed_state == P.LANDED_ON_GROUND
+        elif name == "SYS_STATUS":
+            need = P.SENSOR_GPS
+            present = msg.onboard_control_sensors_present
+            health = msg.onboard_control_sensors_health
+            latest.sensors_ok = bool(health & need) and (
+                not present & P.SENSOR_PREARM_CHECK or bool(health & P.SENSOR_PREARM_CHECK))
+        elif name == "HOME_POSITION":
+            latest.home_alt_m = msg.altitude / 1000.0
+        elif name == "PARAM_VALUE":
+            latest.params[_param_id(msg.param_id)] = float(msg.param_value)
+        elif name == "STATUSTEXT" and self._on_text is not None:
+            text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else msg.text
+            self._on_text(text.rstrip("\x00"), int(msg.severity))
+        with self._cond:
+            self._cond.notify_all()
+
+
+def _param_id(raw: object) -> str:
+    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+    return text.rstrip("\x00")
