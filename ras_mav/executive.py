@@ -40,7 +40,7 @@ FLOWN_BOUND_TOL = 0.05  # slack on field/target bounds and on |u|, |v| limits
 FEEDBACK_KP = 0.3  # ground-side position feedback, per unit error (on top of the autopilot's)
 FEEDBACK_KI_PER_S = 0.8
 FEEDBACK_MAX_M = 0.5
-LINK_LOSS_S = 1.5  # wall seconds without any frame
+LINK_LOSS_S = 1.5  # vehicle seconds without any frame (at least 0.3 s of wall time)
 
 
 @dataclass
@@ -143,6 +143,7 @@ class _Flight:
                 self._stream_and_stay()
                 completed = True
                 reason = "flew the plan and held the target"
+                self._finish()
             except KeyboardInterrupt:
                 interrupted, reason = True, "interrupted by the user (Ctrl-C)"
                 self._say(f"abort: {reason}", S.WARNING)
@@ -150,9 +151,9 @@ class _Flight:
             except Abort as exc:
                 reason = str(exc)
                 self._say(f"abort: {reason}", S.ERROR)
+                if completed:
+                    reason = f"flew the plan, then {reason}"
                 self._safe_hold(land=not self.hold_at_end)
-            else:
-                self._finish()
         finally:
             self.off.stop()
             self._stop_hb.set()
@@ -262,7 +263,7 @@ class _Flight:
 
     def _safe_hold(self, land: bool) -> None:
         self._enter("abort")
-        if self.link.silent_for_s() > LINK_LOSS_S:
+        if self.link.silent_for_s() > self._loss_s():
             return  # nobody to talk to; the autopilot's own failsafe takes over
         r = self.action.hold()
         self.in_offboard = False
@@ -275,6 +276,9 @@ class _Flight:
                 self.action.disarm()
 
     # -- monitoring ----------------------------------------------------------------------
+    def _loss_s(self) -> float:
+        return max(0.3, LINK_LOSS_S / self.tel.clock.rate)
+
     def _vehicle_timeout(self, vehicle_s: float) -> float:
         return vehicle_s / self.tel.clock.rate
 
@@ -297,7 +301,7 @@ class _Flight:
                 if strict:
                     raise Abort(f"{what}: not done within {limit_s:.0f} s")
                 return
-            if self.link.silent_for_s() > LINK_LOSS_S:
+            if self.link.silent_for_s() > self._loss_s():
                 raise Abort(f"link lost: nothing received for {self.link.silent_for_s():.1f} s "
                             f"during {what}")
             if self.in_offboard and self.tel.mode and self.tel.mode != self.tel.modes.offboard:
