@@ -39,7 +39,7 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _sitl(args: list[str]) -> subprocess.Popen:
+def _sitl(args: list[str]) -> tuple[subprocess.Popen, int]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "sim", "--listen", "0", *args],
         stdout=subprocess.PIPE,
@@ -50,7 +50,7 @@ def _sitl(args: list[str]) -> subprocess.Popen:
     if not line.startswith("sitl: ready"):
         proc.kill()
         raise RuntimeError(f"SITL did not start: {line!r}")
-    return proc
+    return proc, int(re.search(r"listen=[\d.]+:(\d+)", line).group(1))
 
 
 def _percentile(xs: list[float], q: float) -> float:
@@ -65,16 +65,12 @@ def bench_speed(speed: float, window_s: float) -> dict:
     rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     rx.bind(("127.0.0.1", port))
     rx.settimeout(0.2)
-    proc = _sitl(
-        [
-            "--target",
-            f"127.0.0.1:{port}",
-            "--speed",
-            f"{speed:g}",
-            "--duration",
-            f"{window_s + 0.5:g}",
-        ]
-    )
+    args = ["--target", f"127.0.0.1:{port}", "--speed", f"{speed:g}", "--start", "0,0,-10"]
+    proc, sitl_port = _sitl([*args, "--duration", f"{window_s + 0.5:g}"])
+    # arm: the vehicle then runs its position-hold loop every physics step (the costly path)
+    packer = MAV.MAVLink(None, srcSystem=255, srcComponent=190)
+    arm = packer.command_long_encode(1, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+    rx.sendto(bytes(arm.pack(packer)), ("127.0.0.1", sitl_port))
     counts = dict.fromkeys(NOMINAL_HZ, 0)
     first_ms: dict[int, int] = {}
     last_ms: dict[int, int] = {}
@@ -111,12 +107,14 @@ def bench_speed(speed: float, window_s: float) -> dict:
         "lpn_hz": rates[MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED],
         "att_hz": rates[MAV.MAVLINK_MSG_ID_ATTITUDE],
         "frames_per_wall_s": sum(counts.values()) / wall_s,
+        "armed": "commands=1" in out,
     }
 
 
 def holds(row: dict) -> bool:
     return (
         row["clock"] >= 0.98
+        and row["armed"]
         and row["physics_hz"] >= 0.98 * NOMINAL_PHYSICS_HZ
         and row["lpn_hz"] >= 0.95 * NOMINAL_HZ[MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED]
         and row["att_hz"] >= 0.95 * NOMINAL_HZ[MAV.MAVLINK_MSG_ID_ATTITUDE]
@@ -165,7 +163,7 @@ def bench_latency(samples: int) -> dict[str, list[float]]:
     """Command->ACK and setpoint->ATTITUDE latency at speed 1 (wall seconds)."""
     port = _free_port()
     link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
-    proc = _sitl(["--target", f"127.0.0.1:{port}", "--start", "0,0,-20", "--duration", "600"])
+    proc, _ = _sitl(["--target", f"127.0.0.1:{port}", "--start", "0,0,-20", "--duration", "600"])
     res: dict[str, list[float]] = {"ack": [], "sp_att_20hz": [], "sp_att_250hz": []}
     try:
         link.wait_heartbeat(timeout=5)
