@@ -12,6 +12,7 @@ import select
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,7 +183,9 @@ class SitlServer:
         self.clock = ScaledClock(self.config.speed)
         self._loop()
 
-    def wait_for(self, predicate, timeout_s: float, poll_s: float = 0.01) -> bool:
+    def wait_for(
+        self, predicate: Callable[[TruthState], bool], timeout_s: float, poll_s: float = 0.01
+    ) -> bool:
         """Wait (wall time) until predicate(truth) is true; False on timeout."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
