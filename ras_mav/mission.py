@@ -10,7 +10,8 @@ was found (DESIGN.md §3). Layout, with defaults:
     [target]    x = [4, 5], y = [4, 5], v_tol = 0.1
     [start]     x, y (required), vx = 0, vy = 0
     [avoid]     strength = "continuous" | "sample", margin = 0.0
-    [planner]   name, seed = 0, time_limit_s, and the planner's own parameters
+    [planner]   name (default: the default planner), seed = 0, time_limit_s, and the
+                planner's own parameters; [planner.<other>] tables for other planners
     [frame]     m_per_unit = 1, origin_ned_m = [0, 0], x_axis = "east", y_axis = "north",
                 alt_m = 2, rate_hz = 50
     [flight]    stay_s = 5, speed = 1, land = true, track_error_max_m = 1.0
@@ -37,9 +38,18 @@ from ras_mav.planning import registry
 @dataclass(frozen=True)
 class PlannerConfig:
     name: str
-    params: Any  # the planner's params dataclass
+    params: Any  # the selected planner's params dataclass
     seed: int = 0
     time_limit_s: float | None = None
+    per_planner: dict[str, Any] = field(default_factory=dict)  # name -> params dataclass
+
+    def params_for(self, name: str) -> Any:
+        """The mission's parameters for planner `name` (its defaults if it names none)."""
+        if name == self.name:
+            return self.params
+        if name in self.per_planner:
+            return self.per_planner[name]
+        return registry.get(name).params_type()
 
 
 @dataclass(frozen=True)
@@ -172,13 +182,27 @@ def parse_mission(
 
 
 def _planner(r: _Reader, t: dict[str, Any]) -> PlannerConfig:
-    name = r.choice(t, "planner.name", registry.names(), registry.DEFAULT_PLANNER)
+    """[planner]: name, seed, time_limit_s, the selected planner's parameters, and optional
+    [planner.<name>] tables with the parameters of other planners (used by --planner)."""
+    known = registry.names()
+    name = r.choice(t, "planner.name", known, registry.DEFAULT_PLANNER)
     seed = r.integer(t, "planner.seed", 0)
     limit = t.get("time_limit_s")
     if limit is not None:
         limit = r.positive(t, "planner.time_limit_s")
-    values = {k: v for k, v in t.items() if k not in ("name", "seed", "time_limit_s")}
-    return PlannerConfig(name, make_planner_params(name, values, r.src, "planner"), seed, limit)
+    tables = {k: v for k, v in t.items() if isinstance(v, dict)}
+    for key in tables:
+        if key not in known:
+            raise MissionError(r.src, f"planner.{key}", f"a table named after a planner {known}",
+                               key)
+    flat = {k: v for k, v in t.items()
+            if k not in ("name", "seed", "time_limit_s") and k not in tables}
+    per = {k: make_planner_params(k, v, r.src, f"planner.{k}") for k, v in tables.items()}
+    if flat:
+        params = make_planner_params(name, {**tables.get(name, {}), **flat}, r.src, "planner")
+    else:
+        params = per.get(name) or make_planner_params(name, {}, r.src, "planner")
+    return PlannerConfig(name, params, seed, limit, per)
 
 
 def make_planner_params(name: str, values: dict[str, Any], src: str, prefix: str) -> Any:

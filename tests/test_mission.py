@@ -66,3 +66,13 @@ def test_cli_exits_2_with_one_line_and_no_traceback(path, tmp_path):
     assert len(lines) == 1 and "Traceback" not in r.stderr
     assert expected_key(path) in lines[0] and str(path) in lines[0]
     assert not out.exists()  # nothing half-written
+
+
+def test_per_planner_tables_feed_that_planner(tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_text('[planner]\nname = "rrt-paper"\nseed = 4\n[planner.rrt-paper]\nkp = 3.0\n'
+                 '[start]\nx = 0.5\ny = 0.5\n')
+    cfg = load_mission(f).planner
+    assert cfg.params.kp == 3.0 and cfg.params_for("rrt-paper").kp == 3.0 and cfg.seed == 4
+    f.write_text('[planner]\nname = "rrt-paper"\nkp = 2.5\n[start]\nx = 0.5\ny = 0.5\n')
+    assert load_mission(f).planner.params.kp == 2.5

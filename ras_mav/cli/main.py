@@ -13,7 +13,7 @@ import sys
 from ras_mav import __version__
 from ras_mav.errors import RasMavError
 
-SUBCOMMANDS = ("plan", "verify", "sitl", "relay", "analyze")
+SUBCOMMANDS = ("plan", "verify", "compile", "sitl", "fly", "analyze", "replay", "relay")
 
 
 class _Parser(argparse.ArgumentParser):

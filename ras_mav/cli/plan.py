@@ -40,8 +40,8 @@ def run(args: argparse.Namespace) -> int:
     values = dict(parse_param("--param", t) for t in args.param)
     if args.max_iterations is not None:
         values["max_iterations"] = args.max_iterations
-    base = mission.planner.params if name == mission.planner.name else None
-    if base is not None and dataclasses.is_dataclass(base):
+    base = mission.planner.params_for(name)
+    if dataclasses.is_dataclass(base):
         values = {**dataclasses.asdict(base), **values}
     try:
         params = make_planner_params(name, values, "command line", "--param")

@@ -23,7 +23,7 @@ def solve_mission(mission, planner: str | None = None, params=None, seed: int | 
     name = planner or cfg.name
     spec = registry.get(name)
     if params is None:
-        params = cfg.params if name == cfg.name else spec.params_type()
+        params = cfg.params_for(name)
     seed = cfg.seed if seed is None else seed
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
     stop = StopCondition(max_iterations=getattr(params, "max_iterations", None),
