@@ -22,6 +22,7 @@ from ras_mav.cli._common import print_json
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
+from ras_mav.link.signing import load_key_file
 from ras_mav.link.transport import open_link
 from ras_mav.mission import Mission, load_mission
 from ras_mav.plan import Plan
@@ -53,6 +54,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hold", action="store_true", help="hold in the target instead of landing")
     p.add_argument("--timeout", type=float, default=5.0, help="heartbeat wait, s (default 5)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--signing-key-file", metavar="FILE",
+                   help="MAVLink 2 signing key (32 bytes or 64 hex digits, chmod 600): sign "
+                   "every frame, accept only signed ones; --sitl gives the SITL the same key")
+    p.add_argument("--attach", action="append", default=[], metavar="FILE",
+                   help="attach this file to the flight log when it closes (e.g. a relay's "
+                   "counters); repeatable")
     p.set_defaults(run=run)
 
 
@@ -66,14 +73,15 @@ def run(args: argparse.Namespace) -> int:
                          "origin_ned_m, alt_m) to fly a real endpoint",
                          f"no complete [frame] in {mission.path}")
     log = Path(args.log)
+    key = load_key_file(args.signing_key_file) if args.signing_key_file else None
     sitl = None
     try:
         if args.connect:
             url, clock_rate = args.connect, args.speed
         else:
-            sitl, url = _start_sitl(mission, speed, args.autopilot)
+            sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file)
             clock_rate = speed
-        result = _fly_logged(mission, plan, url, log, args, clock_rate)
+        result = _fly_logged(mission, plan, url, log, args, clock_rate, key)
     finally:
         if sitl is not None:
             _stop(sitl)
@@ -112,7 +120,7 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
 
 
 def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argparse.Namespace,
-                clock_rate: float | None) -> FlightResult:
+                clock_rate: float | None, key: bytes | None = None) -> FlightResult:
     tty = sys.stderr.isatty()
 
     def progress(line: str) -> None:
@@ -127,7 +135,9 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
 
     rec = Recorder(log).start()
     try:
-        link = open_link(url, tap=rec.frame)
+        link = open_link(url, tap=rec.frame, signing_key=key)
+        rec.metadata("signing", {"enabled": str(key is not None).lower(),
+                                 "key_id": link.signing_key_id or ""})
         try:
             return fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
                        progress=progress, heartbeat_timeout_s=args.timeout)
@@ -139,7 +149,19 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
             if tty:
                 sys.stderr.write("\n")
     finally:
+        for name in args.attach:
+            _attach(rec, Path(name))
         rec.close()
+
+
+def _attach(rec: Recorder, path: Path) -> None:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        rec.log(f"could not attach {path}: {exc.strerror}", 3)
+        return
+    media = "application/json" if path.suffix == ".json" else "application/octet-stream"
+    rec.attach(path.name, data, media)
 
 
 def _free_udp_port() -> int:
@@ -148,7 +170,8 @@ def _free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _start_sitl(mission: Mission, speed: float, autopilot: str) -> tuple[subprocess.Popen, str]:
+def _start_sitl(mission: Mission, speed: float, autopilot: str,
+                key_file: str | None = None) -> tuple[subprocess.Popen, str]:
     """`python -m sim` at the mission's start (on the ground), sending to a fresh port."""
     port = _free_udp_port()
     x0 = mission.problem.x0
@@ -157,6 +180,8 @@ def _start_sitl(mission: Mission, speed: float, autopilot: str) -> tuple[subproc
     cmd = [sys.executable, "-m", "sim", "--autopilot", autopilot, "--speed", f"{speed:g}",
            "--listen", "0", "--target", f"127.0.0.1:{port}", "--start", f"{n:.6f},{e:.6f},0",
            "--seed", str(d.seed)]
+    if key_file:
+        cmd += ["--signing-key-file", key_file]
     if any(d.wind_ne_mps2):
         cmd += ["--wind", f"{d.wind_ne_mps2[0]:g},{d.wind_ne_mps2[1]:g}"]
     if d.gust_mps2:

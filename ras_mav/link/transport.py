@@ -19,6 +19,7 @@ from pymavlink import mavutil
 
 from ras_mav.errors import LinkError
 from ras_mav.link import _protocol as P
+from ras_mav.link.signing import enable_signing, key_id
 
 
 @dataclass
@@ -54,12 +55,17 @@ class Link:
     """A MAVLink 2 connection with a reader thread; thread-safe `send`."""
 
     def __init__(self, url: str, conn: Any, tap: Tap | None = None,
-                 sysid: int = P.GCS_SYSID, compid: int = P.GCS_COMPID) -> None:
+                 sysid: int = P.GCS_SYSID, compid: int = P.GCS_COMPID,
+                 signing_key: bytes | None = None) -> None:
         self.url = url
         self._conn = conn
         self._tap = tap
         self._mav = P.MAVLINK.MAVLink(None, sysid, compid)
         self._mav.robust_parsing = True
+        self.signing_key_id: str | None = None
+        if signing_key is not None:
+            enable_signing(self._mav, signing_key)
+            self.signing_key_id = key_id(signing_key)
         self._send_lock = threading.Lock()
         self._subs_lock = threading.Lock()
         self._subs: list[Callable[[MavFrame], None]] = []
@@ -88,7 +94,7 @@ class Link:
             t = time.monotonic_ns()
             hdr = msg.get_header()
             frame = MavFrame(t, "tx", buf, hdr.srcSystem, hdr.srcComponent, hdr.seq,
-                             msg.get_msgId(), msg.get_type(), msg.get_signed(), True,
+                             msg.get_msgId(), msg.get_type(), _signed(buf), True,
                              self._tx_index, msg)
             self._tx_index += 1
             self.tx_count += 1
@@ -189,14 +195,17 @@ class Link:
             return MavFrame(t, "rx", bytes(msg.data), 0, 0, 0, -1, "BAD_DATA", False, False,
                             index, msg)
         hdr = msg.get_header()
-        return MavFrame(t, "rx", bytes(msg.get_msgbuf()), hdr.srcSystem, hdr.srcComponent,
-                        hdr.seq, msg.get_msgId(), msg.get_type(), msg.get_signed(), True,
-                        index, msg)
+        raw = bytes(msg.get_msgbuf())
+        return MavFrame(t, "rx", raw, hdr.srcSystem, hdr.srcComponent, hdr.seq,
+                        msg.get_msgId(), msg.get_type(), _signed(raw), True, index, msg)
 
 
 def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
-              compid: int = P.GCS_COMPID) -> Link:
-    """Open a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial)."""
+              compid: int = P.GCS_COMPID, signing_key: bytes | None = None) -> Link:
+    """Open a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial).
+
+    With `signing_key` every frame sent is signed and unsigned or wrongly signed frames
+    received are dropped (they reach the tap as BAD_DATA, so the log counts them)."""
     forms = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "COM")
     if not url.startswith(forms):
         raise LinkError(f"{url}: expected a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, "
@@ -206,7 +215,13 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
                                           autoreconnect=False, retries=0)
     except (OSError, ValueError) as exc:
         raise LinkError(f"{url}: cannot open ({_reason(exc)})") from None
-    return Link(url, conn, tap, sysid, compid)
+    return Link(url, conn, tap, sysid, compid, signing_key)
+
+
+def _signed(raw: bytes) -> bool:
+    """A MAVLink 2 frame with the SIGNED incompatibility flag (pymavlink's own flag is set
+    on parsed messages only)."""
+    return len(raw) > 2 and raw[0] == 0xFD and bool(raw[2] & 0x01)
 
 
 def _reason(exc: BaseException) -> str:
