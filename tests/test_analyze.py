@@ -19,6 +19,7 @@ from pymavlink import mavutil
 
 from ras_mav.analyze import export, report
 from ras_mav.analyze.session import axis_plan, record_flight, sitl_options_for
+from ras_mav.cli.main import main
 from ras_mav.mission import load_mission
 from ras_mav.record import open_flight
 from tests.conftest import ROOT, run_cli
@@ -28,6 +29,14 @@ from damage import write_damaged  # noqa: E402
 
 # Doctored: east along y = 1.3, straight through box 0 ([1,2]x[1,2]) and box 2.
 CLIP_WAYPOINTS = [(0.5, 1.3), (4.5, 1.3), (4.5, 4.5)]
+
+
+def cli(capsys, *args: str) -> tuple[int, str, str]:
+    """The CLI in this process (same entry point as the console script), output captured."""
+    capsys.readouterr()
+    rc = main(list(args))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
 
 
 @pytest.fixture(scope="session")
@@ -94,7 +103,7 @@ def test_clipping_flight_fails_at_the_right_time(logs):
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_truncated_at_random_offsets_gives_partial_analysis(logs, tmp_path, seed):
+def test_truncated_at_random_offsets_gives_partial_analysis(logs, tmp_path, seed, capsys):
     """cut at seeded byte offsets: analysed up to the cut, with a truncation note; salvage
     writes an indexed file that the mcap library's seeking reader opens."""
     blob = logs["clean"].read_bytes()
@@ -103,9 +112,9 @@ def test_truncated_at_random_offsets_gives_partial_analysis(logs, tmp_path, seed
     short = tmp_path / "short.mcap"
     short.write_bytes(blob[:cut])
     fixed = tmp_path / "fixed.mcap"
-    r = run_cli("analyze", str(short), "--json", "--salvage", str(fixed))
-    assert r.returncode in (0, 1), r.stderr
-    out = json.loads(r.stdout)
+    rc, stdout, err = cli(capsys, "analyze", str(short), "--json", "--salvage", str(fixed))
+    assert rc in (0, 1), err
+    out = json.loads(stdout)
     assert out["truncated"] and out["truncated_from_s"] is not None
     assert out["notes"][0].startswith("TRUNCATED")
     with fixed.open("rb") as fh:
@@ -120,16 +129,22 @@ def test_truncated_at_random_offsets_gives_partial_analysis(logs, tmp_path, seed
     assert set(again.attachments) == set(log.attachments)
 
 
-def test_damaged_files_exit_2_with_one_line(logs, tmp_path):
-    """at least ten kinds of damage: exit 2, one line on stderr, no traceback."""
+def test_damaged_files_exit_2_with_one_line(logs, tmp_path, capsys):
+    """at least ten kinds of damage: exit 2, one line on stderr, no traceback (two of them
+    also as a separate process, as a user runs it)."""
     paths = write_damaged(logs["clean"], tmp_path / "damaged", seed=5)
     paths += [tmp_path / "missing.mcap", tmp_path]
     assert len(paths) >= 10
     for p in paths:
+        rc, out, err = cli(capsys, "analyze", str(p), "--report", str(tmp_path / "r.html"))
+        assert rc == 2, (p.name, out, err)
+        assert len(err.strip().splitlines()) == 1 and str(p) in err, (p.name, err)
+        assert "Traceback" not in err and out == ""
+    assert not (tmp_path / "r.html").exists()
+    for p in (paths[0], paths[-3]):
         r = run_cli("analyze", str(p))
-        assert r.returncode == 2, (p.name, r.stdout, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1, (p.name, r.stderr)
-        assert "Traceback" not in r.stderr and r.stdout == ""
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "Traceback" not in r.stderr
 
 
 def test_csv_and_merged_table_match_the_log(logs, tmp_path):
@@ -193,9 +208,9 @@ def test_baseline_compares_and_overlays(logs, tmp_path):
     assert "Against baseline clean.mcap" in html.read_text()
 
 
-def test_usage_errors_are_one_line(logs, tmp_path):
-    r = run_cli("analyze", str(logs["clean"]), "--rate", "0")
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
-    r = run_cli("analyze", str(logs["clean"]), "--salvage", str(logs["clean"]))
-    assert r.returncode == 2 and "must not overwrite" in r.stderr
+def test_usage_errors_are_one_line(logs, capsys):
+    rc, _, err = cli(capsys, "analyze", str(logs["clean"]), "--rate", "0")
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    rc, _, err = cli(capsys, "analyze", str(logs["clean"]), "--salvage", str(logs["clean"]))
+    assert rc == 2 and "must not overwrite" in err
     assert Path(logs["clean"]).stat().st_size > 0
