@@ -8,7 +8,8 @@ u_max tau²/8, the largest gap between a step's parabola and its chord.
 
 The model at horizon N: samples x_0..x_{N+1}, inputs u_0..u_N; x_N in the target set with
 p_N + v_N tau/2 inside the target box (the holdable part: one full-braking step stops it
-inside), and x_{N+1} at rest. Solved with SciPy's HiGHS (`scipy.optimize.milp`).
+inside), and x_{N+1} at rest. Solved with SciPy's HiGHS (`scipy.optimize.milp`), imported
+only when a model is solved so that importing the planners stays cheap.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse import coo_matrix
 
 from ras_mav.model import Box, Problem
 from ras_mav.plan import Plan
@@ -66,6 +65,9 @@ def solve_horizon(
     last, braking step always lasts tau. field_gap: keep samples after the first that far
     (the chord gap) inside the field, so that no parabola bulges out of it.
     """
+    from scipy.optimize import Bounds, LinearConstraint, milp  # lazy: keeps imports cheap
+    from scipy.sparse import coo_matrix
+
     t0 = time.perf_counter()
     dyn, f = problem.dynamics, problem.field
     n = n_steps

@@ -48,7 +48,8 @@ _CONTINGENCY_SPEEDS = (1.0, 0.7, 0.5, 0.35, 0.25)  # fractions of v_max tried in
 class MultirateParams:
     """Defaults suit the paper's field (tau = 0.1 s, 5×5 field)."""
 
-    margin: float = 0.0  # preferred clearance (field units, >= 0); falls back toward 0
+    margin: float | None = None  # preferred clearance (field units, >= 0); None: the
+    #                               mission's [avoid] margin (problem.margin). Falls back to 0
     coarse_factor: int = 5  # coarse step = coarse_factor * tau, integer >= 1
     head_steps: int = 5  # fine steps before the coarse ones, >= 0
     slack: float = 1.0  # first coarse horizon = slack * obstacle-free bound, >= 1
@@ -60,7 +61,7 @@ class MultirateParams:
     max_steps: int = 400  # give up (TIMEOUT) beyond this many fine steps, >= 1
 
     def __post_init__(self) -> None:
-        if self.margin < 0:
+        if self.margin is not None and self.margin < 0:
             raise ValueError("margin must be >= 0")
         if self.coarse_factor < 1 or self.head_steps < 0 or self.window < 0:
             raise ValueError("coarse_factor >= 1, head_steps >= 0, window >= 0")
@@ -81,7 +82,7 @@ def solve(
     if feas.status == "infeasible":
         stats["planning_time_s"] = time.perf_counter() - t0
         return PlanResult(PlanStatus.INFEASIBLE, None, None, stats, feas.reason)
-    preferred = problem.margin if params.margin == 0 else params.margin
+    preferred = problem.margin if params.margin is None else params.margin
     speeds = _CONTINGENCY_SPEEDS if params.contingency else (1.0,)
     best: tuple[Plan, float, float, float] | None = None  # plan, margin, speed, fraction
     for fraction_v in speeds:

@@ -45,4 +45,4 @@ def names() -> list[str]:
 
 def _load_builtin() -> None:
     # Imported here so that registering a planner never needs an import cycle.
-    from ras_mav.planning import multirate, optimal, rrt_paper  # noqa: F401
+    from ras_mav.planning import multirate, optimal, routelp, rrt_paper  # noqa: F401

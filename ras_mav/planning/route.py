@@ -1,0 +1,261 @@
+"""A cheap geometric route and the box-side assignment it implies, cached per mission geometry.
+
+The route is a shortest path in a visibility graph over the corners of the boxes inflated by
+the clearance margin and the chord gap (Lozano-Pérez & Wesley, "An algorithm for planning
+collision-free paths among polyhedral obstacles", CACM 1979), with the per-axis speed limit's
+metric: a straight segment (dx, dy) takes at least max(|dx|, |dy|) / v_max, so edge costs are
+L-infinity lengths (a small Euclidean term breaks ties). The goal is the target box shrunk by
+the same inflation; each node connects to its nearest point there.
+
+The route is timed by a trapezoidal along-route profile (acceleration u_max, speed v_max, in
+the L-infinity measure) and scaled to a horizon of N steps. Step k of the horizon is then
+given, for every box, the half-plane (one of the box's four sides) that separates both of
+its route points from the box the most: a box-side assignment of the big-M model of
+`milp.solve_horizon` with every binary fixed. With it, every avoid constraint bounds one
+axis only, and the model splits into one linear program per axis (`axis_lp`).
+
+Everything that depends only on the geometry (inflated boxes, nodes, their visibility and
+the node-to-goal links) is built once per geometry and kept in a small cache keyed on it.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from ras_mav.model import Box, Problem
+
+_SLACK = 1e-6  # the solver slack of milp.py, kept inside every bound
+_NODE_OFFSET = 0.02  # route nodes sit this far outside the inflated corners (field units)
+_TIE = 0.05  # weight of the Euclidean length in an edge's cost
+_CACHE_SIZE = 32
+
+_cache: OrderedDict[tuple, Geometry] = OrderedDict()
+cache_stats = {"hits": 0, "misses": 0}
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What a route needs that depends only on the geometry (not on the start)."""
+
+    boxes: tuple[Box, ...]  # unsafe boxes inflated by margin + chord gap + slack
+    field: Box  # the field shrunk by chord gap + slack
+    goal: Box  # the target box shrunk by chord gap + slack
+    nodes: np.ndarray  # (M, 2) route nodes
+    adj: tuple[tuple[tuple[int, float], ...], ...]  # per node: (neighbour, cost)
+    goal_link: tuple[tuple[np.ndarray, float] | None, ...]  # per node: goal point and cost
+
+
+def geometry_key(problem: Problem) -> tuple:
+    d, f, t = problem.dynamics, problem.field, problem.target
+    return (d.tau_s, d.u_max, d.v_max, f.bounds, tuple(b.bounds for b in problem.unsafe),
+            float(problem.margin), t.box.bounds, t.v_tol)
+
+
+def geometry(problem: Problem, use_cache: bool = True) -> Geometry:
+    """The problem's route geometry, from the cache when its key was seen before."""
+    key = geometry_key(problem)
+    if use_cache and key in _cache:
+        _cache.move_to_end(key)
+        cache_stats["hits"] += 1
+        return _cache[key]
+    cache_stats["misses"] += 1
+    geo = _build(problem)
+    if use_cache:
+        _cache[key] = geo
+        while len(_cache) > _CACHE_SIZE:
+            _cache.popitem(last=False)
+    return geo
+
+
+def clear_cache() -> None:
+    _cache.clear()
+
+
+def _build(problem: Problem) -> Geometry:
+    d = problem.dynamics
+    gap = d.u_max * d.tau_s**2 / 8.0 + _SLACK
+    boxes = tuple(b.inflated(problem.margin + gap) for b in problem.unsafe)
+    f = problem.field
+    field_in = Box(f.x_lo + gap, f.x_hi - gap, f.y_lo + gap, f.y_hi - gap)
+    t = problem.target.box
+    goal = Box(t.x_lo + gap, t.x_hi - gap, t.y_lo + gap, t.y_hi - gap)
+    pts = []
+    off = _NODE_OFFSET
+    for b in boxes:
+        for x in (b.x_lo - off, b.x_hi + off):
+            for y in (b.y_lo - off, b.y_hi + off):
+                inside_field = field_in.x_lo <= x <= field_in.x_hi and \
+                    field_in.y_lo <= y <= field_in.y_hi
+                if inside_field and not any(_inside(c, x, y) for c in boxes):
+                    pts.append((x, y))
+    nodes = np.array(pts, float).reshape(-1, 2)
+    m = len(nodes)
+    adj: list[list[tuple[int, float]]] = [[] for _ in range(m)]
+    for i in range(m):
+        for j in range(i + 1, m):
+            if segment_free(boxes, nodes[i], nodes[j]):
+                c = _cost(nodes[i], nodes[j])
+                adj[i].append((j, c))
+                adj[j].append((i, c))
+    links = tuple(_goal_link(boxes, goal, p) for p in nodes)
+    return Geometry(boxes, field_in, goal, nodes, tuple(tuple(a) for a in adj), links)
+
+
+def _inside(b: Box, x: float, y: float) -> bool:
+    return b.x_lo < x < b.x_hi and b.y_lo < y < b.y_hi
+
+
+def _cost(a: np.ndarray, b: np.ndarray) -> float:
+    dx, dy = abs(b[0] - a[0]), abs(b[1] - a[1])
+    return max(dx, dy) + _TIE * math.hypot(dx, dy)
+
+
+def segment_free(boxes: tuple[Box, ...], a: np.ndarray, b: np.ndarray) -> bool:
+    """Does the segment a-b miss the interior of every box? (Liang-Barsky clipping.)"""
+    ax, ay = float(a[0]), float(a[1])
+    dx, dy = float(b[0]) - ax, float(b[1]) - ay
+    for box in boxes:
+        t0, t1 = 0.0, 1.0
+        hit = True
+        for p, q in ((-dx, ax - box.x_lo), (dx, box.x_hi - ax),
+                     (-dy, ay - box.y_lo), (dy, box.y_hi - ay)):
+            if p == 0.0:
+                if q <= 1e-12:
+                    hit = False
+                    break
+                continue
+            r = q / p
+            if p < 0:
+                t0 = max(t0, r)
+            else:
+                t1 = min(t1, r)
+            if t0 >= t1 - 1e-12:
+                hit = False
+                break
+        if hit:
+            return False
+    return True
+
+
+def _goal_link(boxes, goal: Box, p: np.ndarray) -> tuple[np.ndarray, float] | None:
+    q = np.array([min(max(p[0], goal.x_lo), goal.x_hi), min(max(p[1], goal.y_lo), goal.y_hi)])
+    return (q, _cost(p, q)) if segment_free(boxes, p, q) else None
+
+
+def route(geo: Geometry, start_xy: np.ndarray) -> np.ndarray | None:
+    """The cheapest polyline (K, 2) from start_xy to the goal box, or None (Dijkstra)."""
+    s = np.asarray(start_xy, float)
+    direct = _goal_link(geo.boxes, geo.goal, s)
+    m = len(geo.nodes)
+    best = direct[1] if direct else math.inf
+    best_via = -1
+    dist = [math.inf] * m
+    prev = [-1] * m
+    heap: list[tuple[float, int]] = []
+    for j in range(m):
+        if segment_free(geo.boxes, s, geo.nodes[j]):
+            dist[j] = _cost(s, geo.nodes[j])
+            heapq.heappush(heap, (dist[j], j))
+    done = [False] * m
+    while heap:
+        d, i = heapq.heappop(heap)
+        if done[i] or d >= best:
+            continue
+        done[i] = True
+        link = geo.goal_link[i]
+        if link is not None and d + link[1] < best:
+            best, best_via = d + link[1], i
+        for j, c in geo.adj[i]:
+            if d + c < dist[j]:
+                dist[j], prev[j] = d + c, i
+                heapq.heappush(heap, (d + c, j))
+    if not math.isfinite(best):
+        return None
+    if best_via < 0:
+        return np.array([s, direct[0]])
+    chain = []
+    i = best_via
+    while i >= 0:
+        chain.append(geo.nodes[i])
+        i = prev[i]
+    goal_pt = geo.goal_link[best_via][0]
+    return np.array([s, *reversed(chain), goal_pt])
+
+
+def profile_time(length: float, s0: float, a: float, vmax: float) -> float:
+    """Fastest time along a path of `length` from speed s0 (>= 0) to rest (trapezoid)."""
+    s0 = min(max(s0, 0.0), vmax)
+    vp = math.sqrt(max(a * length + 0.5 * s0 * s0, 0.0))
+    if vp <= vmax:
+        return (vp - s0) / a + vp / a
+    d_acc = (vmax * vmax - s0 * s0) / (2 * a)
+    d_dec = vmax * vmax / (2 * a)
+    return (vmax - s0) / a + (length - d_acc - d_dec) / vmax + vmax / a
+
+
+def _profile_s(t: np.ndarray, length: float, s0: float, a: float, vmax: float) -> np.ndarray:
+    """Arc length reached at times t on that trapezoid (clipped to the length)."""
+    s0 = min(max(s0, 0.0), vmax)
+    vp = min(math.sqrt(max(a * length + 0.5 * s0 * s0, 0.0)), vmax)
+    t1 = (vp - s0) / a
+    d1 = s0 * t1 + 0.5 * a * t1 * t1
+    d3 = vp * vp / (2 * a)
+    t2 = t1 + max(length - d1 - d3, 0.0) / vp if vp > 0 else t1
+    s = np.where(t <= t1, s0 * t + 0.5 * a * t * t, d1 + vp * (t - t1))
+    late = t > t2
+    tl = t - t2
+    s = np.where(late, d1 + vp * (t2 - t1) + vp * tl - 0.5 * a * tl * tl, s)
+    return np.clip(s, 0.0, length)
+
+
+def timed_points(path: np.ndarray, n: int, total_s: float, s0: float, a: float,
+                 vmax: float) -> np.ndarray:
+    """Route points (n + 2, 2) at samples 0..n+1 when the route is flown in n steps."""
+    seg = np.diff(path, axis=0)
+    lens = np.max(np.abs(seg), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(lens)])
+    length = float(cum[-1])
+    t = np.arange(n + 2) * (total_s / max(n, 1))
+    s = _profile_s(np.minimum(t, total_s), length, s0, a, vmax)
+    out = np.empty((n + 2, 2))
+    for axis in (0, 1):
+        out[:, axis] = np.interp(s, cum, path[:, axis])
+    return out
+
+
+def axis_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
+    """Per-axis sample bounds (lo, hi), each (n + 2, 2), from the side assignment.
+
+    Samples 0..n+1; row k holds the bounds on sample k from the sides given to steps k-1
+    and k (steps 0..n-1 avoid the boxes; samples n and n+1 are the target's business).
+    Returns None when the start satisfies no side of some box (too close to it).
+    """
+    f = geo.field
+    lo = np.tile([f.x_lo, f.y_lo], (n + 2, 1))
+    hi = np.tile([f.x_hi, f.y_hi], (n + 2, 1))
+    pts = points.copy()
+    pts[0] = x0_xy
+    for b in geo.boxes:
+        sep = np.stack([b.x_lo - pts[:, 0], pts[:, 0] - b.x_hi,
+                        b.y_lo - pts[:, 1], pts[:, 1] - b.y_hi], axis=1)  # (n+2, 4)
+        side = np.argmax(np.minimum(sep[:-1], sep[1:])[:n], axis=1)  # both ends of step k
+        if n and sep[0, side[0]] < 0:
+            return None
+        for s, (axis, upper, level) in enumerate(((0, True, b.x_lo), (0, False, b.x_hi),
+                                                  (1, True, b.y_lo), (1, False, b.y_hi))):
+            used = side == s
+            if not used.any():
+                continue
+            samples = np.zeros(n + 2, bool)
+            samples[:n] |= used
+            samples[1:n + 1] |= used
+            if upper:
+                hi[samples, axis] = np.minimum(hi[samples, axis], level)
+            else:
+                lo[samples, axis] = np.maximum(lo[samples, axis], level)
+    return lo, hi

@@ -1,0 +1,255 @@
+"""The default planner: route-guided linear programs first, the multi-rate MILP when they fail.
+
+1. The start is classified (`feasibility.classify`): infeasible starts are reported with
+   their reason, in bounded time, before any search.
+2. A cheap geometric route (`route`: an L-infinity shortest path in the visibility graph of
+   the inflated box corners, cached per geometry) is timed over a horizon of N steps and
+   gives every step one side of every box. With the binaries of the big-M model fixed that
+   way (Richards & How, ACC 2002), the model is two small LPs, one per axis (`axis_lp`).
+3. N starts at the route's trapezoidal time estimate (never below the obstacle-free bound,
+   exact per axis); a feasible N is then lowered and an infeasible one raised, one LP pair a
+   step, so that most plans need a handful of LPs. This is the LP-first idea of solving the
+   mixed-integer model with an integer assignment guessed by a cheaper method and falling
+   back to the full model only when the guess fails (as in the "fix-and-relax" heuristics
+   of Pochet & Wolsey, "Production Planning by Mixed Integer Programming", 2006, §4.2).
+4. The plan is re-simulated and checked with the exact parabola test
+   (`Problem.step_valid`); when the LPs fail (a start whose velocity fights the route, a
+   route through a gap the timing cannot thread), the start's escape stop is tried with
+   the LPs, and then `multirate`'s MILP search, which solves every feasible start.
+
+The clearance margin comes from the mission (`problem.margin`, its `[avoid] margin`) unless
+`margin` is set here; where it cannot be kept, the largest of a ladder of smaller margins
+that works is used and reported (`margin_used`). `contingency` delegates to `multirate`,
+which lowers the cruise speed until every state's failsafe stop is clear.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ras_mav.model import Problem
+from ras_mav.plan import Plan
+from ras_mav.planning import multirate
+from ras_mav.planning.axis_lp import solve_axis
+from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
+from ras_mav.planning.feasibility import classify
+from ras_mav.planning.milp import _free_time, finish_plan
+from ras_mav.planning.registry import PlannerSpec, register
+from ras_mav.planning.route import axis_bounds, geometry, profile_time, route, timed_points
+
+NAME = "route-lp"
+_MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin
+
+
+@dataclass(frozen=True)
+class RouteLpParams:
+    """Defaults suit the paper's field (tau = 0.1 s, 5×5 field)."""
+
+    margin: float | None = None  # preferred clearance (field units, >= 0); None: the
+    #                               mission's [avoid] margin (problem.margin)
+    max_up: int = 12  # LP horizons tried above the first estimate, >= 0
+    max_down: int = 6  # LP horizons tried below a feasible one, >= 0
+    estimate_scale: float = 1.0  # first horizon = scale * route time estimate, > 0
+    use_cache: bool = True  # reuse the route geometry of a geometry seen before
+    fallback: bool = True  # the multirate MILP when the LPs fail (needed for "every start")
+    contingency: bool = False  # every state has a clear failsafe stop (delegated to multirate)
+    coast_s: float = 1.0  # the failsafe's coast before braking (s, >= 0)
+    milp_time_limit_s: float = 2.0  # per MILP solve, classifier and fallback (s, > 0)
+
+    def __post_init__(self) -> None:
+        if self.margin is not None and self.margin < 0:
+            raise ValueError("margin must be >= 0")
+        if self.max_up < 0 or self.max_down < 0 or not self.estimate_scale > 0:
+            raise ValueError("max_up >= 0, max_down >= 0, estimate_scale > 0")
+        if self.coast_s < 0 or not self.milp_time_limit_s > 0:
+            raise ValueError("coast_s >= 0, milp_time_limit_s > 0")
+
+
+def solve(
+    problem: Problem, params: RouteLpParams, rng: np.random.Generator, stop: StopCondition
+) -> PlanResult:
+    """Plan; `rng` is unused (the method is deterministic) but kept for the contract."""
+    t0 = time.perf_counter()
+    reason = start_problem(problem)
+    if reason:
+        return PlanResult(PlanStatus.INVALID_START, None, message=reason)
+    preferred = problem.margin if params.margin is None else params.margin
+    if params.contingency:
+        return _delegate(problem, params, preferred, rng, stop, t0)
+    feas = classify(problem, params.milp_time_limit_s)
+    stats: dict = {"feasibility": feas.test, "feasibility_reason": feas.reason}
+    if feas.status == "infeasible":
+        stats["planning_time_s"] = time.perf_counter() - t0
+        return PlanResult(PlanStatus.INFEASIBLE, None, None, stats, feas.reason)
+    mr = multirate.MultirateParams(milp_time_limit_s=params.milp_time_limit_s)
+    plan, used, how, lps = None, 0.0, "", 0
+    for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
+        if stop.expired(0):
+            break
+        pm = problem.with_margin(m)
+        plan, how, n_lp = lp_plan(pm, params, feas.escape)
+        lps += n_lp
+        if plan is None and params.fallback:
+            plan, how = multirate._plan(pm, mr, 1.0, feas.escape, stop), "milp"
+        if plan is not None:
+            used = m
+            break
+    stats.update(planning_time_s=time.perf_counter() - t0, lp_solves=lps)
+    if plan is None:
+        return PlanResult(PlanStatus.TIMEOUT, None, None, stats,
+                          "no plan found within the step and time limits")
+    stats.update(margin_used=used, margin_preferred=preferred, method=how,
+                 n_steps=plan.n_steps, contingency_fraction=None)
+    plan.planner, plan.params = NAME, asdict(params)
+    plan.stats = {**plan.stats, **stats}
+    note = f"margin {used:g}" + ("" if used == preferred else
+                                 f" (preferred {preferred:g} does not work)")
+    return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,
+                      f"reached and holding ({how}); {note}")
+
+
+def _delegate(problem, params, preferred, rng, stop, t0) -> PlanResult:
+    mr = multirate.MultirateParams(margin=preferred, contingency=True, coast_s=params.coast_s,
+                                   milp_time_limit_s=params.milp_time_limit_s)
+    res = multirate.solve(problem, mr, rng, stop)
+    if res.plan is not None:
+        res.plan.planner = NAME
+        res.plan.params = asdict(params)
+        res.plan.stats["method"] = "milp (contingency)"
+    res.stats["planning_time_s"] = time.perf_counter() - t0
+    return res
+
+
+def lp_plan(
+    problem: Problem, params: RouteLpParams, escape: np.ndarray | None = None,
+) -> tuple[Plan | None, str, int]:
+    """(plan, "lp" or "lp+escape", LP solves): the LP path alone, no MILP."""
+    inputs, n_lp = lp_inputs(problem, problem.x0, params)
+    how = "lp"
+    if inputs is None and escape is not None and len(escape):
+        rest = problem.dynamics.rollout(problem.x0, escape)[-1]
+        rest[[1, 3]] = 0.0
+        tail, more = lp_inputs(problem, rest, params)
+        n_lp += more
+        if tail is not None:
+            inputs, how = np.vstack([escape, tail]), "lp+escape"
+    if inputs is None:
+        return None, "", n_lp
+    plan = finish_plan(problem, inputs, NAME, {}, {})
+    return (plan, how, n_lp) if plan_valid(problem, plan) else (None, "", n_lp)
+
+
+def lp_inputs(
+    problem: Problem, x0: np.ndarray, params: RouteLpParams,
+) -> tuple[np.ndarray | None, int]:
+    """(inputs (N+1, 2) reaching the target at N and braking to rest, or None; LP count)."""
+    dyn, tb = problem.dynamics, problem.target.box
+    geo = geometry(problem, params.use_cache)
+    path = route(geo, x0[[0, 2]])
+    if path is None:
+        return None, 0
+    seg = path[1] - path[0] if len(path) > 1 else np.zeros(2)
+    scale = float(np.max(np.abs(seg)))
+    s0 = float(np.dot(x0[[1, 3]], seg / scale) / max(np.dot(seg / scale, seg / scale), 1e-12)) \
+        if scale > 0 else 0.0
+    length = float(np.sum(np.max(np.abs(np.diff(path, axis=0)), axis=1)))
+    t_route = profile_time(length, s0, dyn.u_max, dyn.v_max)
+    t_free = max(_free_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
+                 _free_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
+    n_free = max(1, int(math.floor(t_free / dyn.tau_s)) - 1)
+    n0 = max(n_free, int(round(params.estimate_scale * t_route / dyn.tau_s)))
+    count = 0
+
+    def attempt(n: int) -> np.ndarray | None:
+        nonlocal count
+        pts = timed_points(path, n, t_route, s0, dyn.u_max, dyn.v_max)
+        bounds = axis_bounds(geo, pts, x0[[0, 2]], n)
+        if bounds is None:
+            return None
+        lo, hi = bounds
+        lo[n:, 0] = np.maximum(lo[n:, 0], tb.x_lo)
+        hi[n:, 0] = np.minimum(hi[n:, 0], tb.x_hi)
+        lo[n:, 1] = np.maximum(lo[n:, 1], tb.y_lo)
+        hi[n:, 1] = np.minimum(hi[n:, 1], tb.y_hi)
+        out = np.empty((n + 1, 2))
+        for axis, (ip, iv) in enumerate(((0, 1), (2, 3))):
+            count += 1
+            u = solve_axis(float(x0[ip]), float(x0[iv]), lo[:, axis], hi[:, axis], n,
+                           dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol)
+            if u is None:
+                return None
+            out[:, axis] = u
+        return out
+
+    best = None
+    n = n0
+    for _ in range(params.max_up + 1):
+        best = attempt(n)
+        if best is not None:
+            break
+        n += 1
+    if best is None:
+        return None, count
+    for _ in range(params.max_down):
+        if n - 1 < n_free:
+            break
+        lower = attempt(n - 1)
+        if lower is None:
+            break
+        best, n = lower, n - 1
+    return best, count
+
+
+def plan_valid(problem: Problem, plan: Plan) -> bool:
+    """The planner's own exact check (the verifier is the independent one), vectorised.
+
+    Each step's exact per-axis position range (ends and the vertex of its parabola) is
+    compared with the field and the margin-inflated boxes; only the steps whose range meets
+    a box go through the exact parabola test `Box.step_touches`.
+    """
+    dyn, x, u = problem.dynamics, plan.states, plan.inputs
+    if len(u) == 0 or not all(problem.in_domain(s) for s in (x[0], x[-1])):
+        return False
+    tol = 1e-9
+    if np.any(np.abs(x[:, [1, 3]]) > dyn.v_max + tol) or np.any(np.abs(u) > dyn.u_max + tol):
+        return False
+    lo, hi = _step_ranges(x, u, dyn.tau_s)
+    f = problem.field
+    if (np.any(lo[:, 0] < f.x_lo - tol) or np.any(hi[:, 0] > f.x_hi + tol)
+            or np.any(lo[:, 1] < f.y_lo - tol) or np.any(hi[:, 1] > f.y_hi + tol)):
+        return False
+    for b in problem.planning_boxes:
+        near = ((hi[:, 0] >= b.x_lo - 1e-12) & (lo[:, 0] <= b.x_hi + 1e-12)
+                & (hi[:, 1] >= b.y_lo - 1e-12) & (lo[:, 1] <= b.y_hi + 1e-12))
+        for k in np.nonzero(near)[0]:
+            px, vx, py, vy = (float(c) for c in x[k])
+            if b.step_touches(px, vx, py, vy, float(u[k, 0]), float(u[k, 1]), dyn.tau_s):
+                return False
+    tail = x[plan.reach_index:]
+    return bool(all(problem.in_target(s) for s in tail)
+                and np.max(np.abs(x[-1, [1, 3]])) <= 1e-6)
+
+
+def _step_ranges(x: np.ndarray, u: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per step (N,) and axis: the smallest and largest position over t in [0, tau]."""
+    p0, v0 = x[:-1][:, [0, 2]], x[:-1][:, [1, 3]]
+    p1 = x[1:][:, [0, 2]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_star = np.where(u != 0, -v0 / np.where(u != 0, u, 1.0), -1.0)
+    inner = (t_star > 0) & (t_star < tau)
+    peak = p0 + v0 * t_star + 0.5 * u * t_star**2
+    lo = np.where(inner, np.minimum(np.minimum(p0, p1), peak), np.minimum(p0, p1))
+    hi = np.where(inner, np.maximum(np.maximum(p0, p1), peak), np.maximum(p0, p1))
+    return lo, hi
+
+
+register(
+    PlannerSpec(
+        NAME, solve, RouteLpParams,
+        "route-guided per-axis LPs (cached geometry), multirate MILP fallback; reasons, margins",
+    )
+)
