@@ -1,6 +1,8 @@
-"""The fast planner (`multirate`): random moving starts verify, infeasible starts carry a
-reason, the clearance margin and the contingency option do what they claim (checked
-independently: the verifier's clearance, and the failsafe stops re-simulated here)."""
+"""The MILP-backed fast planner (`multirate`, the default's fallback) and the default
+(`registry.DEFAULT_PLANNER`): random moving starts verify, infeasible starts carry a
+reason, the clearance margin (the mission's, by default) and the contingency option do what
+they claim (checked independently: the verifier's clearance, and the failsafe stops
+re-simulated here)."""
 
 import numpy as np
 import pytest
@@ -20,8 +22,8 @@ def paper_problem(x0, margin=0.0) -> Problem:
                    Target(Box(4, 5, 4, 5), 0.1), np.array(x0, float), margin=margin)
 
 
-def plan(problem, **params):
-    spec = registry.get(FAST)
+def plan(problem, name=FAST, **params):
+    spec = registry.get(name)
     return spec.solve(problem, spec.make_params(params), np.random.default_rng(0),
                       StopCondition(time_limit_s=60.0))
 
@@ -86,9 +88,17 @@ def test_margin_falls_back_to_the_largest_that_works_and_says_so():
     assert verify(problem, result.plan).min_clearance >= used - 1e-6
 
 
-def test_contingency_every_state_has_a_clear_failsafe_stop():
+def test_margin_preference_is_the_missions():
+    problem = paper_problem((2.5, 0.0, 2.5, 0.0), margin=0.1)
+    result = plan(problem)
+    assert result.stats["margin_used"] == pytest.approx(0.1)
+    assert verify(problem, result.plan).min_clearance >= 0.1 - 1e-6
+
+
+@pytest.mark.parametrize("name", [FAST, registry.DEFAULT_PLANNER])
+def test_contingency_every_state_has_a_clear_failsafe_stop(name):
     problem = paper_problem((2.5, 0.0, 2.5, 0.0))
-    result = plan(problem, contingency=True)
+    result = plan(problem, name, contingency=True)
     assert result.status is PlanStatus.EXACT_SOLUTION
     assert verify(problem, result.plan).ok
     # independent re-check: coast 1 s at constant velocity, then full braking, per state

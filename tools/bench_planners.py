@@ -2,13 +2,15 @@
 
     python tools/bench_planners.py [--quick] [--random N] [--moving M] [--seed S]
 
-Rows: every registered planner on the reference starts (and N seeded random free starts at
-rest), OMPL's control planners when the `ompl` package (2.x) imports; columns: success,
-verified success (`ras_mav.verify.verify`), planning time median and p90, flight duration
-and its ratio to N* (`optimal`, measured here), minimum clearance, contingency fraction
-(`contingency.contingency_fraction`). Then the fast planner on M seeded random starts with
-velocity: solved and verified, proven infeasible, other. Ratios of planning time are
-against `rrt-paper` measured in the same run.
+1. Side by side on the reference starts: `rrt-paper`, the default (`route-lp`),
+   `multirate`, `optimal`, and OMPL's control planners when the `ompl` package (2.x)
+   imports (`tools/bench_ompl.py`); columns: success, verified success
+   (`ras_mav.verify.verify`), planning time median and p90, speed-up against `rrt-paper`
+   measured in the same run, flight duration, reach sample / N* (`optimal`, measured
+   here), minimum clearance, contingency fraction (`contingency.contingency_fraction`).
+2. Issue 2's table: the reference starts plus N seeded random free starts at rest.
+3. The default on M seeded random starts with velocity: solved and verified, reported
+   infeasible (by which test), other; planning time median, p90 and max.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ from ras_mav.planning.contingency import contingency_fraction
 from ras_mav.verify import verify
 
 REFERENCE = [(0.5, 0.5), (0.5, 4.5), (2.5, 2.5), (4.5, 0.5), (0.2, 2.5)]
-FAST = "multirate"
+FAST = "route-lp"  # the default planner
+RANDOMISED = {"rrt-paper"}  # planners whose seed changes the plan
 
 
 def paper_problem(x0) -> Problem:
@@ -59,30 +62,32 @@ def _pct(xs, q):
     return float(np.percentile(xs, q)) if xs else float("nan")
 
 
-def row(name, runs, n_star):
-    """runs: list of (problem, result, seconds)."""
+def row(name, runs, n_star, contingency=True):
+    """runs: list of (problem, result, seconds); n_star: run index -> N* (or None)."""
     ok = [r for r in runs if r[1].status is PlanStatus.EXACT_SOLUTION]
-    good = {i for i, r in enumerate(runs)
-            if r[1].status is PlanStatus.EXACT_SOLUTION and verify(r[0], r[1].plan).ok}
-    verified = [runs[i] for i in sorted(good)]
+    verdicts = {i: verify(r[0], r[1].plan) for i, r in enumerate(runs)
+                if r[1].status is PlanStatus.EXACT_SOLUTION}
+    good = sorted(i for i, v in verdicts.items() if v.ok)
+    verified = [runs[i] for i in good]
     times = [r[2] for r in runs]
     dur = [r[1].plan.duration_s for r in verified]
-    ratios = [runs[i][1].plan.n_steps / n_star[i] for i in sorted(good) if n_star.get(i)]
-    clear = [verify(r[0], r[1].plan).min_clearance for r in verified]
-    cont = [contingency_fraction(r[0], r[1].plan) for r in verified]
+    ratios = [runs[i][1].plan.reach_index / n_star[i] for i in good if n_star.get(i)]
+    clear = [verdicts[i].min_clearance for i in good]
+    cont = [contingency_fraction(r[0], r[1].plan) for r in verified] if contingency else []
     med = statistics.median
     return {"planner": name, "success": f"{len(ok)}/{len(runs)}",
             "verified": f"{len(verified)}/{len(runs)}", "t_med_s": med(times),
             "t_p90_s": _pct(times, 90), "flight_s": med(dur) if dur else float("nan"),
             "ratio_to_N*": med(ratios) if ratios else float("nan"),
+            "worst_ratio": max(ratios) if ratios else float("nan"),
             "min_clear": min(clear) if clear else float("nan"),
             "contingency": med(cont) if cont else float("nan")}
 
 
-def markdown(rows, baseline="rrt-paper"):
+def markdown(rows, cols=None, baseline="rrt-paper"):
     base = next((r["t_med_s"] for r in rows if r["planner"] == baseline), None)
-    cols = ["planner", "success", "verified", "t_med_s", "t_p90_s", "speed-up", "flight_s",
-            "ratio_to_N*", "min_clear", "contingency"]
+    cols = cols or ["planner", "success", "verified", "t_med_s", "t_p90_s", "speed-up",
+                    "flight_s", "ratio_to_N*", "worst_ratio", "min_clear", "contingency"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         r = dict(r, **{"speed-up": base / r["t_med_s"] if base else float("nan")})
@@ -91,70 +96,96 @@ def markdown(rows, baseline="rrt-paper"):
     return "\n".join(lines)
 
 
+def runs_of(name, problems, n_star, reps, time_limit_s=120.0):
+    """Every (problem, seed) run of one planner, and the run index -> N* map."""
+    runs, idx = [], {}
+    for i, p in enumerate(problems):
+        for seed in range(reps if name in RANDOMISED else 1):
+            res, dt = run(name, p, seed, time_limit_s)
+            idx[len(runs)] = n_star.get(i)
+            runs.append((p, res, dt))
+    return runs, idx
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="few repeats, 100 moving starts")
+    ap.add_argument("--quick", action="store_true",
+                    help="1 seed per randomised planner, 20 random starts at rest, 100 moving")
     ap.add_argument("--random", type=int, default=None, help="random free starts at rest")
     ap.add_argument("--moving", type=int, default=None, help="random starts with velocity")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--ompl-time", type=float, default=10.0, help="OMPL time limit per run (s)")
     a = ap.parse_args()
-    n_rand = a.random if a.random is not None else (2 if a.quick else 10)
+    n_rand = a.random if a.random is not None else (20 if a.quick else 200)
     n_moving = a.moving if a.moving is not None else (100 if a.quick else 1000)
     reps = 1 if a.quick else 3
+    ref = [paper_problem([x, 0.0, y, 0.0]) for x, y in REFERENCE]
     rng = np.random.default_rng(a.seed)
-    starts = [np.array([x, 0.0, y, 0.0]) for x, y in REFERENCE]
-    starts += random_starts(rng, n_rand, moving=False)
-    problems = [paper_problem(s) for s in starts]
-    print(f"# Planner benchmark (seed {a.seed}; {len(REFERENCE)} reference starts + {n_rand} "
-          f"random at rest; {reps} seeds each for randomised planners)\n")
-    n_star, rows = {}, []
-    opt_runs = []
-    for i, p in enumerate(problems):
+    rand = [paper_problem(s) for s in random_starts(rng, n_rand, moving=False)]
+    print(f"# Planner benchmark (seed {a.seed}; {len(REFERENCE)} reference starts, {n_rand} "
+          f"random at rest, {n_moving} random moving; {reps} seeds for randomised planners)\n")
+    run(FAST, ref[0], 0, 60.0)  # warm-up: imports SciPy and builds the route geometry
+    n_star, opt_runs = {}, []
+    for i, p in enumerate(ref):
         res, dt = run("optimal", p, 0, 600.0)
         opt_runs.append((p, res, dt))
         if res.plan is not None:
             n_star[i] = res.plan.reach_index
-    print("N* per start: " + ", ".join(f"({s[0]:.2f}, {s[2]:.2f}) {n_star.get(i)}"
-                                       for i, s in enumerate(starts)) + "\n")
-    for name in ["rrt-paper", FAST]:
-        runs, idx = [], {}
-        for i, p in enumerate(problems):
-            for seed in range(reps):
-                res, dt = run(name, p, seed, 120.0)
-                idx[len(runs)] = n_star.get(i)
-                runs.append((p, res, dt))
+    print("N* (`optimal`, this run): " + ", ".join(
+        f"({x:g}, {y:g}) {n_star.get(i)}" for i, (x, y) in enumerate(REFERENCE)) + "\n")
+    print("## Side by side on the reference starts (issue 6)\n")
+    rows = []
+    for name in ["rrt-paper", FAST, "multirate"]:
+        runs, idx = runs_of(name, ref, n_star, reps)
         rows.append(row(name, runs, idx))
     rows.append(row("optimal", opt_runs, n_star))
+    note = ""
     try:
         from bench_ompl import ompl_rows  # type: ignore[import-not-found]
-        rows += ompl_rows(problems, n_star, reps, row)
-        note = ""
     except ImportError as exc:
-        note = (f"\nOMPL control planners skipped ({exc}): the adapter module "
-                "tools/bench_ompl.py, with ompl_rows(problems, n_star, reps, row), is not "
-                "written yet.\n")
+        note = f"\nOMPL control planners skipped: `ompl` does not import ({exc}).\n"
+    else:
+        ompl_out, note = ompl_rows(ref, n_star, reps, row, a.ompl_time)
+        rows += ompl_out
     print(markdown(rows))
     print(note)
-    print("N* from `optimal` in this run; ratio_to_N* = plan steps (incl. the braking step) / "
-          "N*; speed-up = rrt-paper median / this median.\n")
+    print("N* from `optimal` in this run; ratio_to_N* = reach sample / N* (median; worst_ratio "
+          "the largest); flight_s = plan length incl. the braking stay; speed-up = rrt-paper "
+          "median / this median; min_clear = smallest verified distance to a box, samples "
+          "and between; contingency = median fraction of plan states whose 1 s coast + full "
+          "braking stop is clear.\n")
+    print(f"## Reference + {n_rand} random free starts at rest (issue 2's table)\n")
+    starts = ref + rand
+    rows2 = []
+    for name in ["rrt-paper", FAST, "multirate"]:
+        runs, idx = runs_of(name, starts, {}, reps)
+        rows2.append(row(name, runs, idx, contingency=False))
+    print(markdown(rows2, ["planner", "success", "verified", "t_med_s", "t_p90_s", "speed-up",
+                           "flight_s", "min_clear"]))
+    print()
     moving = random_starts(np.random.default_rng(a.seed + 1000), n_moving, moving=True)
-    counts, times = Counter(), []
+    counts, reasons, methods, times = Counter(), Counter(), Counter(), []
     for x0 in moving:
         p = paper_problem(x0)
         res, dt = run(FAST, p, 0, 60.0)
         times.append(dt)
         if res.status is PlanStatus.EXACT_SOLUTION:
             counts["solved, verified" if verify(p, res.plan).ok else "solved, NOT verified"] += 1
+            methods[res.stats.get("method", "?")] += 1
         elif res.status is PlanStatus.INFEASIBLE:
-            counts[f"infeasible ({res.stats.get('feasibility')})"] += 1
+            counts["reported infeasible"] += 1
+            reasons[res.stats.get("feasibility", "?")] += 1
         else:
-            counts[res.status.value] += 1
-    print(f"## `{FAST}` on {n_moving} seeded random starts with velocity\n")
+            counts[f"other: {res.status.value}"] += 1
+    print(f"## `{FAST}` on {n_moving} seeded random starts with velocity (seed {a.seed + 1000})\n")
     print("| outcome | count |\n|---|---|")
     for k, v in sorted(counts.items()):
         print(f"| {k} | {v} |")
-    print(f"\nplanning time median {statistics.median(times):.3f} s, p90 "
-          f"{_pct(times, 90):.3f} s, max {max(times):.3f} s")
+    print("\nsolved by: " + ", ".join(f"{k} {v}" for k, v in sorted(methods.items()))
+          + "; infeasible proven by test: "
+          + ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())))
+    print(f"\nplanning time median {statistics.median(times) * 1e3:.2f} ms, p90 "
+          f"{_pct(times, 90) * 1e3:.2f} ms, max {max(times) * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":

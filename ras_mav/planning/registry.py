@@ -26,7 +26,7 @@ class PlannerSpec:
 
 
 _REGISTRY: dict[str, PlannerSpec] = {}
-DEFAULT_PLANNER = "rrt-paper"
+DEFAULT_PLANNER = "route-lp"
 
 
 def register(spec: PlannerSpec) -> None:

@@ -91,6 +91,8 @@ def solve(
         if stop.expired(0):
             break
         pm = problem.with_margin(m)
+        if m > 0 and not pm.state_valid(pm.x0):
+            continue  # the start itself is closer than m to a box: no plan keeps m
         plan, how, n_lp = lp_plan(pm, params, feas.escape)
         lps += n_lp
         if plan is None and params.fallback:
