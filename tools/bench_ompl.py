@@ -113,10 +113,23 @@ def plan_ompl(problem: Problem, planner: str, seed: int, time_limit_s: float = 1
         c = path.getControl(i)
         reps = max(1, int(round(path.getControlDuration(i) / tau)))
         rows += [[c[0], c[1]]] * reps
-    inputs = np.vstack([np.array(rows, float).reshape(-1, 2), np.zeros((1, 2))])
+    inputs = np.array(rows, float).reshape(-1, 2)
+    inputs = np.vstack([inputs[:_first_goal(problem, inputs)], np.zeros((1, 2))])
     plan = finish_plan(problem, inputs, f"ompl-{planner}", {"time_limit_s": time_limit_s},
                        {"planning_time_s": dt}, seed)
     return plan, dt, True
+
+
+def _first_goal(problem: Problem, inputs: np.ndarray) -> int:
+    """First sample at which the goal holds: OMPL tests it only at a control's end, so a
+    multi-step control may pass through the target and leave it again before then."""
+    states = problem.dynamics.rollout(problem.x0, inputs)
+    half_tau, b = 0.5 * problem.dynamics.tau_s, problem.target.box
+    for k, x in enumerate(states):
+        stop = x[[0, 2]] + x[[1, 3]] * half_tau
+        if problem.in_target(x) and b.contains(float(stop[0]), float(stop[1])):
+            return k
+    return len(inputs)
 
 
 _SEEDED: list[int] = []

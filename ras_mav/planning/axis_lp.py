@@ -1,19 +1,21 @@
-"""One axis of the fixed-assignment model: a small linear program in the inputs only.
+"""One axis of the fixed-assignment model: a small, sparse linear program.
 
 With every box-side binary of the big-M model fixed (Richards & How, ACC 2002; see
 `milp.py`), each avoid constraint bounds one coordinate of one sample, so the model splits
-into two independent problems, one per axis: find u_0..u_N in [-u_max, u_max] with
+into two independent problems, one per axis. In the samples' positions p_1..p_{N+1} and
+velocities v_1..v_{N+1} as the variables (the inputs eliminated: u_k = (v_{k+1} - v_k) / tau,
+which makes the exact zero-order-hold step p_{k+1} = p_k + tau (v_k + v_{k+1}) / 2):
 
-    lo_k <= p_k <= hi_k,   |v_k| <= v_max   (k = 1..N+1),
-    |v_N| <= v_tol,  v_{N+1} = 0,
+    p_{k+1} - p_k - tau (v_k + v_{k+1}) / 2 = 0,   |v_{k+1} - v_k| <= u_max tau   (rows)
+    lo_k <= p_k <= hi_k,  |v_k| <= v_max,  |v_N| <= v_tol,  v_{N+1} = 0         (bounds)
 
-where p_k = p_0 + k tau v_0 + tau² sum_{j<k} (k - j - 1/2) u_j and v_k = v_0 + tau sum_{j<k} u_j
-are the exact zero-order-hold states (the dynamics eliminated: a dense (2N+2) × (N+1)
-matrix that depends only on N and tau, built once and cached). The LP is solved with the
-HiGHS dual simplex bundled in SciPy (Huangfu & Hall, "Parallelizing the dual revised simplex
-method", Math. Prog. Comp. 2018), called through SciPy's compiled HiGHS module so that the
-model is passed without `linprog`'s input checking, or through `scipy.optimize.milp` when
-that module is not there. SciPy is imported only when an LP is solved.
+Every avoid, field and target constraint is a variable bound, and each row has two or
+three entries, so the bounded dual simplex of HiGHS (Huangfu & Hall, "Parallelizing the
+dual revised simplex method", Math. Prog. Comp. 2018), bundled in SciPy, solves it in well
+under a millisecond. The matrix depends only on N and tau and is built once; SciPy's
+compiled HiGHS module takes the model directly (no `linprog` input checking), with
+`scipy.optimize.milp` as the fallback where that module is absent. SciPy is imported only
+when an LP is solved.
 """
 
 from __future__ import annotations
@@ -27,21 +29,24 @@ _SLACK = 1e-6  # as milp.py: kept inside every bound so that re-simulation never
 
 @lru_cache(maxsize=512)
 def _matrix(n: int, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(A (2n+2, n+1), the offsets' k tau factors (n+1,), CSC arrays) for horizon n."""
-    k = np.arange(1, n + 2)[:, None]
-    j = np.arange(n + 1)[None, :]
-    p = np.where(j < k, tau * tau * (k - j - 0.5), 0.0)
-    v = np.where(j < k, tau, 0.0)
-    a = np.vstack([p, v])
-    a.setflags(write=False)
-    return a, (np.arange(1, n + 2) * tau), _csc(a)
-
-
-def _csc(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    nz = a != 0
-    index = np.nonzero(nz.T)  # column-major order: (col, row)
-    start = np.concatenate([[0], np.cumsum(nz.sum(axis=0))]).astype(np.int32)
-    return start, index[1].astype(np.int32), a.T[nz.T].astype(float)
+    """CSC arrays (start, index, value) of the 2(n+1) rows over 2(n+1) columns."""
+    m = n + 1
+    rows, cols, vals = [], [], []
+    for k in range(m):  # row k: step k's position; row m + k: step k's velocity change
+        rows += [k, k]
+        cols += [k, m + k]
+        vals += [1.0, -0.5 * tau]
+        rows.append(m + k)
+        cols.append(m + k)
+        vals.append(1.0)
+        if k > 0:
+            rows += [k, k, m + k]
+            cols += [k - 1, m + k - 1, m + k - 1]
+            vals += [-1.0, -0.5 * tau, -1.0]
+    order = np.lexsort((rows, cols))
+    r, c, v = np.array(rows)[order], np.array(cols)[order], np.array(vals, float)[order]
+    start = np.searchsorted(c, np.arange(2 * m + 1)).astype(np.int32)
+    return start, r.astype(np.int32), v
 
 
 def solve_axis(
@@ -53,30 +58,37 @@ def solve_axis(
     lo, hi (n+2,): bounds on samples 0..n+1 (row 0, the start, is ignored); samples n and
     n+1 must already carry the target's bounds.
     """
-    a, ktau, csc = _matrix(n, tau)
     m = n + 1
-    row_lo = np.empty(2 * m)
-    row_hi = np.empty(2 * m)
-    row_lo[:m] = lo[1:] - p0 - ktau * v0 + _SLACK
-    row_hi[:m] = hi[1:] - p0 - ktau * v0 - _SLACK
-    row_lo[m:] = -v_max - v0
-    row_hi[m:] = v_max - v0
-    row_lo[m + n - 1] = -v_tol + _SLACK - v0
-    row_hi[m + n - 1] = v_tol - _SLACK - v0
-    row_lo[-1] = row_hi[-1] = -v0
-    if np.any(row_lo > row_hi):
+    col_lo = np.empty(2 * m)
+    col_hi = np.empty(2 * m)
+    col_lo[:m] = lo[1:] + _SLACK
+    col_hi[:m] = hi[1:] - _SLACK
+    col_lo[m:], col_hi[m:] = -v_max, v_max
+    col_lo[m + n - 1], col_hi[m + n - 1] = -v_tol + _SLACK, v_tol - _SLACK
+    col_lo[-1] = col_hi[-1] = 0.0
+    if np.any(col_lo > col_hi):
         return None
-    u = _highs(csc, m, row_lo, row_hi, u_max)
-    return None if u is None else np.clip(u, -u_max, u_max)
+    du = u_max * tau
+    row_lo = np.full(2 * m, -du)
+    row_hi = np.full(2 * m, du)
+    row_lo[:m] = row_hi[:m] = 0.0
+    row_lo[0] = row_hi[0] = p0 + 0.5 * tau * v0
+    row_lo[m], row_hi[m] = v0 - du, v0 + du
+    x = _highs(_matrix(n, tau), 2 * m, row_lo, row_hi, col_lo, col_hi)
+    if x is None:
+        return None
+    v = np.concatenate([[v0], x[m:]])
+    return np.clip(np.diff(v) / tau, -u_max, u_max)
 
 
-def _highs(csc, n_col: int, row_lo: np.ndarray, row_hi: np.ndarray, u_max: float):
+def _highs(csc, n_col: int, row_lo, row_hi, col_lo, col_hi) -> np.ndarray | None:
     try:
         from scipy.optimize._highspy import _core  # SciPy's compiled HiGHS
     except ImportError:
-        return _milp(csc, n_col, row_lo, row_hi, u_max)
-    lp = _lp_skeleton(_core, csc, n_col, len(row_lo), u_max)
+        return _milp(csc, n_col, row_lo, row_hi, col_lo, col_hi)
+    lp = _lp_skeleton(_core, csc, n_col, len(row_lo))
     lp.row_lower_, lp.row_upper_ = row_lo, row_hi
+    lp.col_lower_, lp.col_upper_ = col_lo, col_hi
     h = _solver(_core)
     h.passModel(lp)
     h.run()
@@ -86,7 +98,7 @@ def _highs(csc, n_col: int, row_lo: np.ndarray, row_hi: np.ndarray, u_max: float
 
 
 _SOLVERS: dict[int, object] = {}
-_SKELETONS: dict[tuple[int, int, float], object] = {}
+_SKELETONS: dict[tuple[int, int], object] = {}
 
 
 def _solver(core):
@@ -100,16 +112,14 @@ def _solver(core):
     return _SOLVERS[0]
 
 
-def _lp_skeleton(core, csc, n_col: int, n_row: int, u_max: float):
-    """The LP of one horizon without its row bounds, built once per (id of matrix, u_max)."""
-    key = (id(csc), n_row, u_max)
+def _lp_skeleton(core, csc, n_col: int, n_row: int):
+    """The LP of one horizon without its bounds, built once per matrix."""
+    key = (id(csc), n_row)
     lp = _SKELETONS.get(key)
     if lp is None:
         lp = core.HighsLp()
         lp.num_col_, lp.num_row_ = n_col, n_row
         lp.col_cost_ = np.zeros(n_col)
-        lp.col_lower_ = np.full(n_col, -u_max)
-        lp.col_upper_ = np.full(n_col, u_max)
         mat = lp.a_matrix_
         mat.format_ = core.MatrixFormat.kColwise
         mat.start_, mat.index_, mat.value_ = csc
@@ -121,12 +131,12 @@ def _lp_skeleton(core, csc, n_col: int, n_row: int, u_max: float):
     return lp
 
 
-def _milp(csc, n_col: int, row_lo: np.ndarray, row_hi: np.ndarray, u_max: float):
+def _milp(csc, n_col: int, row_lo, row_hi, col_lo, col_hi) -> np.ndarray | None:
     from scipy.optimize import Bounds, LinearConstraint, milp
     from scipy.sparse import csc_matrix
 
     start, index, value = csc
     a = csc_matrix((value, index, start), shape=(len(row_lo), n_col))
     res = milp(np.zeros(n_col), constraints=LinearConstraint(a, row_lo, row_hi),
-               bounds=Bounds(-u_max, u_max))
+               bounds=Bounds(col_lo, col_hi))
     return np.asarray(res.x, float) if res.status == 0 and res.x is not None else None

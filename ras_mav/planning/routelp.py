@@ -51,7 +51,7 @@ class RouteLpParams:
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
     #                               mission's [avoid] margin (problem.margin)
-    max_up: int = 12  # LP horizons tried above the first estimate, >= 0
+    max_up: int = 6  # LP horizons tried above the first estimate, >= 0
     max_down: int = 6  # LP horizons tried below a feasible one, >= 0
     estimate_scale: float = 1.0  # first horizon = scale * route time estimate, > 0
     use_cache: bool = True  # reuse the route geometry of a geometry seen before
@@ -160,8 +160,10 @@ def lp_inputs(
         if scale > 0 else 0.0
     length = float(np.sum(np.max(np.abs(np.diff(path, axis=0)), axis=1)))
     t_route = profile_time(length, s0, dyn.u_max, dyn.v_max)
-    t_free = max(_free_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
-                 _free_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
+    t_axes = (_free_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
+              _free_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
+    t_free = max(t_axes)
+    order = (0, 1) if t_axes[0] >= t_axes[1] else (1, 0)  # the critical axis fails first
     n_free = max(1, int(math.floor(t_free / dyn.tau_s)) - 1)
     n0 = max(n_free, int(round(params.estimate_scale * t_route / dyn.tau_s)))
     count = 0
@@ -178,7 +180,8 @@ def lp_inputs(
         lo[n:, 1] = np.maximum(lo[n:, 1], tb.y_lo)
         hi[n:, 1] = np.minimum(hi[n:, 1], tb.y_hi)
         out = np.empty((n + 1, 2))
-        for axis, (ip, iv) in enumerate(((0, 1), (2, 3))):
+        for axis in order:
+            ip, iv = 2 * axis, 2 * axis + 1
             count += 1
             u = solve_axis(float(x0[ip]), float(x0[iv]), lo[:, axis], hi[:, axis], n,
                            dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol)
