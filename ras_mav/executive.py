@@ -40,6 +40,7 @@ FLOWN_BOUND_TOL = 0.05  # slack on field/target bounds and on |u|, |v| limits
 FEEDBACK_KP = 0.3  # ground-side position feedback, per unit error (on top of the autopilot's)
 FEEDBACK_KI_PER_S = 0.8
 FEEDBACK_MAX_M = 0.5
+FEEDBACK_WINDOW_S = 1.0  # how far back along the plan the path-following feedback looks (s)
 LINK_LOSS_S = 1.5  # vehicle seconds without any frame (at least 0.3 s of wall time)
 
 
@@ -335,8 +336,7 @@ class _Flight:
         if st is None:
             return np.zeros(3)
         t_meas = st.t_s - self.t0_s
-        err = self._planned_at(t_meas) - st.pos_ned_m
-        err[2] = 0.0
+        err = self._path_error(t_meas, st.pos_ned_m)
         if self._fb_last_t is not None and t_meas > self._fb_last_t:
             dt = t_meas - self._fb_last_t
             self._integral = np.clip(self._integral + err * dt, -FEEDBACK_MAX_M / FEEDBACK_KI_PER_S,
@@ -344,6 +344,27 @@ class _Flight:
         self._fb_last_t = t_meas
         fb = FEEDBACK_KP * err + FEEDBACK_KI_PER_S * self._integral
         return np.clip(fb, -FEEDBACK_MAX_M, FEEDBACK_MAX_M)
+
+    def _path_error(self, t_meas_s: float, pos: np.ndarray) -> np.ndarray:
+        """Horizontal error from `pos` to the nearest planned point within the last
+        FEEDBACK_WINDOW_S before t_meas (and a little after).
+
+        Path following, not time tracking: a vehicle that runs late (link delay, a slow
+        start) is steered back onto the path, never pulled towards where the plan is by
+        now, which would cut corners into boxes (measured: 50 ms of delay each way made the
+        time-tracking PI clip a box corner)."""
+        s = self.stream
+        assert s is not None
+        lo = int(np.searchsorted(s.t_s, t_meas_s - FEEDBACK_WINDOW_S))
+        hi = int(np.searchsorted(s.t_s, t_meas_s + 0.1, side="right"))
+        if hi <= lo:
+            err = self._planned_at(t_meas_s) - pos
+        else:
+            d = s.pos_ned_m[lo:hi, :2] - pos[:2]
+            k = int(np.argmin(np.einsum("ij,ij->i", d, d)))
+            err = np.append(d[k], 0.0)
+        err[2] = 0.0
+        return err
 
     def _progress_line(self) -> str:
         st = self.tel.state

@@ -6,7 +6,8 @@ The vehicle is told to send to :V (e.g. `ras-mav sitl --target 127.0.0.1:V`); th
 forwards what it gets to the ground address G from its ground-side socket, and what the
 ground sends back (to that socket) to the last vehicle address it heard from. Each
 direction has its own seeded faults: random loss, bursts of loss (a two-state Gilbert-Elliott
-channel), duplication, reordering, delay with jitter, and full outages of given length.
+channel in time: bursts start at a mean rate and last an exponentially distributed time),
+duplication, reordering, delay with jitter, and full outages of given length.
 Everything runs on one thread with a time-ordered release queue, on 127.0.0.1 only.
 """
 
@@ -32,8 +33,8 @@ class Faults:
     """Faults of one direction; probabilities per datagram, times in seconds."""
 
     loss: float = 0.0  # independent random loss
-    burst_enter: float = 0.0  # P(good -> burst) per datagram
-    burst_exit: float = 0.5  # P(burst -> good) per datagram; in a burst every datagram is lost
+    burst_rate_hz: float = 0.0  # bursts of total loss start at this mean rate (Poisson)
+    burst_mean_s: float = 0.1  # and last this long on average (exponential)
     duplicate: float = 0.0
     reorder: float = 0.0  # P(a datagram is held back behind the next one)
     delay_s: float = 0.0
@@ -42,12 +43,12 @@ class Faults:
     #                                               duration math.inf = permanent
 
     def __post_init__(self) -> None:
-        for name in ("loss", "burst_enter", "burst_exit", "duplicate", "reorder"):
+        for name in ("loss", "duplicate", "reorder"):
             p = getattr(self, name)
             if not 0.0 <= p <= 1.0:
                 raise ValueError(f"{name} must be a probability in [0, 1], found {p}")
-        if self.delay_s < 0 or self.jitter_s < 0:
-            raise ValueError("delay_s and jitter_s must be >= 0")
+        if min(self.delay_s, self.jitter_s, self.burst_rate_hz) < 0 or not self.burst_mean_s > 0:
+            raise ValueError("delay_s, jitter_s, burst_rate_hz must be >= 0, burst_mean_s > 0")
         for start, dur in self.outages:
             if start < 0 or not dur > 0:
                 raise ValueError(f"outage ({start}, {dur}) needs start >= 0 and duration > 0")
@@ -80,19 +81,24 @@ class _Channel:
     def __init__(self, faults: Faults, seed: int, counters: Counters) -> None:
         self.f, self.c = faults, counters
         self.rng = np.random.default_rng(seed)
-        self.in_burst = False
+        self.burst_rng = np.random.default_rng(seed + 1_000_003)  # burst times, own stream
+        self.burst = (math.inf, math.inf)  # (start, end) of the next or current burst
+        if faults.burst_rate_hz > 0:
+            self.burst = self._next_burst(0.0)
         self.held: bytes | None = None
+        self.extra_outages: list[tuple[float, float]] = []  # added while running
 
     def decide(self, data: bytes, t_rel_s: float) -> list[tuple[float, bytes]]:
         """(delay_s, datagram) pairs to send for one received datagram (maybe none)."""
         f, c = self.f, self.c
         c.received += 1
         r = self.rng.random(5)  # a fixed number of draws per datagram keeps runs reproducible
-        if any(s <= t_rel_s < s + d for s, d in f.outages):
+        if any(s <= t_rel_s < s + d for s, d in (*f.outages, *self.extra_outages)):
             c.lost_outage += 1
             return []
-        self.in_burst = (r[0] >= f.burst_exit) if self.in_burst else (r[0] < f.burst_enter)
-        if self.in_burst:
+        while t_rel_s >= self.burst[1]:
+            self.burst = self._next_burst(self.burst[1])
+        if self.burst[0] <= t_rel_s:
             c.lost_burst += 1
             return []
         if r[1] < f.loss:
@@ -113,6 +119,10 @@ class _Channel:
             c.duplicated += 1
         delay = f.delay_s + f.jitter_s * r[4]
         return [(delay, d) for d in out]
+
+    def _next_burst(self, after_s: float) -> tuple[float, float]:
+        start = after_s + self.burst_rng.exponential(1.0 / self.f.burst_rate_hz)
+        return start, start + self.burst_rng.exponential(self.f.burst_mean_s)
 
 
 class Relay:
@@ -158,6 +168,14 @@ class Relay:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+    def start_outage(self, duration_s: float, direction: str = "both") -> None:
+        """Drop everything in `direction` ("up", "down" or "both") from now for duration_s
+        (math.inf: for good). For faults triggered by what the flight is doing."""
+        t = time.monotonic() - self._t0
+        for name, ch in (("up", self._up), ("down", self._down)):
+            if direction in (name, "both"):
+                ch.extra_outages.append((t, duration_s))
 
     def stats_json(self) -> str:
         return json.dumps({"relay": self.stats.to_dict(), "ground": list(self.ground),

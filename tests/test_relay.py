@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from pymavlink import mavutil
 
@@ -32,11 +33,13 @@ def test_same_seed_same_decisions_and_rates_near_the_settings():
 
 def test_bursts_and_outages():
     c = Counters()
-    ch = _Channel(Faults(burst_enter=0.02, burst_exit=0.25), seed=1, counters=c)
-    lost = [not ch.decide(b"x", 0.0) for _ in range(20_000)]
-    runs = "".join("1" if x else "0" for x in lost).split("0")
-    mean_burst = sum(len(r) for r in runs if r) / max(1, sum(1 for r in runs if r))
-    assert mean_burst == pytest.approx(4.0, rel=0.25)  # geometric, mean 1 / burst_exit
+    ch = _Channel(Faults(burst_rate_hz=2.0, burst_mean_s=0.05), seed=1, counters=c)
+    t = np.arange(0.0, 200.0, 0.001)  # a datagram every millisecond for 200 s
+    lost = np.array([not ch.decide(b"x", float(s)) for s in t])
+    edges = np.flatnonzero(np.diff(lost.astype(int)) == 1)
+    assert len(edges) / 200.0 == pytest.approx(2.0, rel=0.15)  # bursts per second
+    assert lost.mean() == pytest.approx(2.0 * 0.05, rel=0.2)  # time in bursts
+    assert c.lost_burst == lost.sum()
     c2 = Counters()
     ch2 = _Channel(Faults(outages=((1.0, 0.5), (3.0, math.inf))), seed=1, counters=c2)
     assert ch2.decide(b"x", 0.9) and not ch2.decide(b"x", 1.2) and ch2.decide(b"x", 1.6)

@@ -19,9 +19,9 @@ import time
 from pathlib import Path
 
 from ras_mav.analyze import html, report
-from ras_mav.analyze import load_log as open_flight
 from ras_mav.analyze.session import axis_plan, record_flight, sitl_options_for
 from ras_mav.mission import load_mission
+from ras_mav.record import open_flight
 
 ROOT = Path(__file__).resolve().parent.parent
 WAYPOINTS = [(4.5, 0.5), (4.5, 4.5)]

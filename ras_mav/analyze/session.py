@@ -172,7 +172,7 @@ class RecordedSession:
 
     def send_raw(self, raw: bytes, index: int, t_mono_ns: int | None = None) -> MavFrame:
         """Send bytes exactly as recorded and log them as a tx frame (replay)."""
-        self.link._conn.write(raw)  # the Link has no raw send; see the report to its owner
+        self.link.send_raw(raw)
         t = time.monotonic_ns() if t_mono_ns is None else t_mono_ns
         msg = _parse_one(raw)
         if msg is None:

@@ -10,10 +10,10 @@ import argparse
 import sys
 
 from ras_mav.analyze import export, html, report
-from ras_mav.analyze import load_log as open_flight
 from ras_mav.analyze.salvage import salvage
 from ras_mav.cli._common import print_json
 from ras_mav.errors import UsageError
+from ras_mav.record import open_flight
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -23,8 +23,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "127.0.0.1 with seeded faults per direction. Point the vehicle at "
         "127.0.0.1:VEHICLE_PORT (e.g. ras-mav sitl --target 127.0.0.1:VEHICLE_PORT).",
         epilog="faults: --fault DIR:KEY=VALUE with DIR up (ground->vehicle), down or both; "
-        "KEY one of loss, burst_enter, burst_exit, duplicate, reorder (probabilities), "
-        "delay_s, jitter_s (seconds), outage=START,DURATION (seconds; DURATION inf = "
+        "KEY one of loss, duplicate, reorder (probabilities), burst_rate_hz, "
+        "burst_mean_s (bursts of total loss), delay_s, jitter_s (seconds), "
+        "outage=START,DURATION (seconds; DURATION inf = "
         "permanent, repeatable). Example: --fault both:loss=0.1 --fault up:outage=5,2")
     p.add_argument("--ground", required=True, metavar="HOST:PORT",
                    help="where the ground tool listens (udpin), e.g. 127.0.0.1:14540")

@@ -6,11 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from ras_mav.analyze import load_log as open_flight
 from ras_mav.analyze import replay as R
 from ras_mav.cli._common import print_json
 from ras_mav.errors import UsageError
 from ras_mav.link.transport import open_link
+from ras_mav.record import open_flight
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -92,7 +92,16 @@ class Offboard:
         """Switch to the offboard mode (OFFBOARD on PX4, GUIDED on ArduPilot); needs prime()."""
         if not self.active:
             return ActionResult("start offboard", "NO_SETPOINT_SET")
-        return self.action.set_mode(self.telemetry.modes.offboard)
+        name = self.telemetry.modes.offboard
+        r = self.action.set_mode(name)
+        if not r.ok:
+            return r
+        # An ACK is not the mode: wait for a heartbeat that shows it (MAVSDK waits 3 s too),
+        # so that a heartbeat sent before the switch is never read as "left offboard".
+        wall_s = max(0.5, 3.0 / max(self.telemetry.clock.rate, 1e-6))
+        if not self.telemetry.wait(lambda t: t.mode == name, wall_s):
+            return ActionResult(f"start {name}", "MODE_NOT_CONFIRMED")
+        return r
 
     def stream(self, stream: SetpointStream, t0_vehicle_s: float,
                feedback: Feedback | None = None, phase: str = "stream") -> None:

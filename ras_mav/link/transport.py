@@ -77,6 +77,9 @@ class Link:
         self.tx_count = 0
         self.bad_count = 0
         self.read_error: str | None = None
+        # UDP delivers whole datagrams: each is parsed on its own, so that a truncated
+        # frame from anyone cannot swallow the start of the vehicle's next datagram.
+        self._datagrams = isinstance(conn, mavutil.mavudp)
         self._thread = threading.Thread(target=self._read_loop, name="ras-mav-link", daemon=True)
         self._thread.start()
 
@@ -90,6 +93,7 @@ class Link:
         """Pack and send one message; returns its frame with the send time."""
         with self._send_lock:
             buf = bytes(msg.pack(self._mav))
+            self._mav.seq = (self._mav.seq + 1) % 256  # pack() does not advance it; send() does
             self._conn.write(buf)
             t = time.monotonic_ns()
             hdr = msg.get_header()
@@ -100,6 +104,12 @@ class Link:
             self.tx_count += 1
         self._deliver(frame)
         return frame
+
+    def send_raw(self, buf: bytes) -> None:
+        """Write bytes as they are (a replay of recorded frames); the tap is not called."""
+        with self._send_lock:
+            self._conn.write(bytes(buf))
+            self.tx_count += 1
 
     # -- receiving -----------------------------------------------------------------------
     def subscribe(self, callback: Callable[[MavFrame], None]) -> Callable[[], None]:
@@ -182,8 +192,27 @@ class Link:
                 continue
             t = time.monotonic_ns()
             data = data.encode("latin-1") if isinstance(data, str) else bytes(data)
+            if self._datagrams:
+                self._reset_parser()
             for msg in self._mav.parse_buffer(data) or []:
                 self._deliver(self._rx_frame(msg, t))
+
+    def _reset_parser(self) -> None:
+        mav = self._mav
+        if mav.buf_len() > 0:
+            leftover = bytes(mav.buf[mav.buf_index:])
+            self.bad_count += 1
+            self._deliver(MavFrame(time.monotonic_ns(), "rx", leftover, 0, 0, 0, -1,
+                                   "BAD_DATA", False, False, self._next_rx_index(), None))
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = P.MAVLINK.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+
+    def _next_rx_index(self) -> int:
+        index = self._rx_index
+        self._rx_index += 1
+        return index
 
     def _rx_frame(self, msg: Any, t: int) -> MavFrame:
         self.last_rx_mono_ns = t

@@ -10,6 +10,7 @@ LogFormatError with one line.
 from __future__ import annotations
 
 import base64
+import gc
 import io
 import json
 import struct
@@ -137,8 +138,21 @@ class FlightLog:
 
 
 def open_flight(path: str | Path) -> FlightLog:
-    """Read a flight log; raise LogFormatError (one line) if it is not a usable MCAP file."""
-    path = Path(path)
+    """Read a flight log; raise LogFormatError (one line) if it is not a usable MCAP file.
+
+    The cyclic garbage collector is paused meanwhile: a long log decodes into millions of
+    small acyclic dicts, and the collector's repeated full passes over them made loading
+    grow faster than linearly (measured 2x per message at 10 min of flight)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _open_flight(Path(path))
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _open_flight(path: Path) -> FlightLog:
     try:
         blob = path.read_bytes()
     except FileNotFoundError:
