@@ -228,6 +228,24 @@ def expand_inputs(inputs: np.ndarray, step_s: np.ndarray, tau_s: float) -> np.nd
     return np.repeat(np.asarray(inputs, float).reshape(-1, 2), reps, axis=0)
 
 
+def rollout(x0: np.ndarray, inputs: np.ndarray, tau_s: float) -> np.ndarray:
+    """The exact zero-order-hold states (N+1, 4) of inputs (N, 2), by cumulative sums.
+
+    The same as `DoubleIntegrator.rollout` up to round-off (about 1e-15), without its
+    per-step Python loop.
+    """
+    inputs = np.asarray(inputs, float).reshape(-1, 2)
+    x0 = np.asarray(x0, float)
+    states = np.empty((len(inputs) + 1, 4))
+    for axis, (ip, iv) in enumerate(((0, 1), (2, 3))):
+        u = inputs[:, axis]
+        v = np.concatenate([[x0[iv]], x0[iv] + tau_s * np.cumsum(u)])
+        dp = tau_s * v[:-1] + 0.5 * tau_s * tau_s * u
+        states[:, ip] = np.concatenate([[x0[ip]], x0[ip] + np.cumsum(dp)])
+        states[:, iv] = v
+    return states
+
+
 def finish_plan(
     problem: Problem, inputs: np.ndarray, planner: str, params: dict, stats: dict,
     seed: int | None = None,
@@ -239,14 +257,14 @@ def finish_plan(
     """
     dyn = problem.dynamics
     inputs = np.asarray(inputs, float).reshape(-1, 2).copy()
-    states = dyn.rollout(problem.x0, inputs)
+    states = rollout(problem.x0, inputs, dyn.tau_s)
     if len(inputs):
         v = states[-2, [1, 3]]
         inputs[-1] = np.clip(-v / dyn.tau_s, -dyn.u_max, dyn.u_max)
     while len(inputs) > 1 and np.all(inputs[-1] == 0) and problem.in_target(states[-2]):
         inputs = inputs[:-1]
         states = states[:-1]
-    states = dyn.rollout(problem.x0, inputs)
+    states = rollout(problem.x0, inputs, dyn.tau_s)
     in_xt = [k for k in range(len(states)) if problem.in_target(states[k])]
     reach = in_xt[0] if in_xt else len(states) - 1
     return Plan(

@@ -48,6 +48,7 @@ class Geometry:
     nodes: np.ndarray  # (M, 2) route nodes
     adj: tuple[tuple[tuple[int, float], ...], ...]  # per node: (neighbour, cost)
     goal_link: tuple[tuple[np.ndarray, float] | None, ...]  # per node: goal point and cost
+    box_array: np.ndarray  # (B, 4) the inflated boxes' bounds, for vectorised tests
 
 
 def geometry_key(problem: Problem) -> tuple:
@@ -103,7 +104,8 @@ def _build(problem: Problem) -> Geometry:
                 adj[i].append((j, c))
                 adj[j].append((i, c))
     links = tuple(_goal_link(boxes, goal, p) for p in nodes)
-    return Geometry(boxes, field_in, goal, nodes, tuple(tuple(a) for a in adj), links)
+    box_array = np.array([bx.bounds for bx in boxes], float).reshape(-1, 4)
+    return Geometry(boxes, field_in, goal, nodes, tuple(tuple(a) for a in adj), links, box_array)
 
 
 def _inside(b: Box, x: float, y: float) -> bool:
@@ -236,26 +238,29 @@ def axis_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
     Returns None when the start satisfies no side of some box (too close to it).
     """
     f = geo.field
-    lo = np.tile([f.x_lo, f.y_lo], (n + 2, 1))
-    hi = np.tile([f.x_hi, f.y_hi], (n + 2, 1))
     pts = points.copy()
     pts[0] = x0_xy
-    for b in geo.boxes:
-        sep = np.stack([b.x_lo - pts[:, 0], pts[:, 0] - b.x_hi,
-                        b.y_lo - pts[:, 1], pts[:, 1] - b.y_hi], axis=1)  # (n+2, 4)
-        side = np.argmax(np.minimum(sep[:-1], sep[1:])[:n], axis=1)  # both ends of step k
-        if n and sep[0, side[0]] < 0:
-            return None
-        for s, (axis, upper, level) in enumerate(((0, True, b.x_lo), (0, False, b.x_hi),
-                                                  (1, True, b.y_lo), (1, False, b.y_hi))):
-            used = side == s
-            if not used.any():
-                continue
-            samples = np.zeros(n + 2, bool)
-            samples[:n] |= used
-            samples[1:n + 1] |= used
-            if upper:
-                hi[samples, axis] = np.minimum(hi[samples, axis], level)
-            else:
-                lo[samples, axis] = np.maximum(lo[samples, axis], level)
+    lo = np.tile([f.x_lo, f.y_lo], (n + 2, 1))
+    hi = np.tile([f.x_hi, f.y_hi], (n + 2, 1))
+    if not geo.boxes or n == 0:
+        return lo, hi
+    b = geo.box_array  # (B, 4): x_lo, x_hi, y_lo, y_hi
+    sep = np.stack([b[:, 0] - pts[:, None, 0], pts[:, None, 0] - b[:, 1],
+                    b[:, 2] - pts[:, None, 1], pts[:, None, 1] - b[:, 3]], axis=2)  # (n+2, B, 4)
+    side = np.argmax(np.minimum(sep[:-1], sep[1:])[:n], axis=2)  # (n, B): both ends of a step
+    if np.any(np.take_along_axis(sep[0], side[0][:, None], axis=1) < 0):
+        return None  # the start is on no side of some box
+    inf = np.inf
+    for s, (axis, upper) in enumerate(((0, True), (0, False), (1, True), (1, False))):
+        level = np.where(side == s, b[None, :, s], inf if upper else -inf)  # (n, B)
+        step = level.min(axis=1) if upper else level.max(axis=1)  # (n,)
+        both = np.full(n + 2, inf if upper else -inf)
+        if upper:
+            both[:n] = step
+            both[1:n + 1] = np.minimum(both[1:n + 1], step)
+            hi[:, axis] = np.minimum(hi[:, axis], both)
+        else:
+            both[:n] = step
+            both[1:n + 1] = np.maximum(both[1:n + 1], step)
+            lo[:, axis] = np.maximum(lo[:, axis], both)
     return lo, hi

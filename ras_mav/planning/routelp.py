@@ -199,7 +199,7 @@ def lp_inputs(
         n += 1
     if best is None:
         return None, count
-    for _ in range(params.max_down):
+    for _ in range(params.max_down if n == n0 else 0):  # below n0 only if n0 worked
         if n - 1 < n_free:
             break
         lower = attempt(n - 1)
