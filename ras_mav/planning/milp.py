@@ -5,6 +5,12 @@ linear programming" (ACC 2002): per unsafe box and per step, a binary choice of 
 box's four half-planes (big-M). Continuous-time safety comes from a sufficient linear
 condition: both ends of a step lie on the same side of the box inflated by
 u_max tau²/8, the largest gap between a step's parabola and its chord.
+The condition keeps the samples u_max tau²/8 (plus the 1e-6 solver slack) from a box, not the
+path: a step whose ends sit on the inflated face and whose input points away from the box
+(e.g. vx -0.05 -> +0.05 under ux = +1 beside a box's right face) bulges by exactly
+u_max tau²/8 toward it, so the path may come within the slack of the box. That is the
+sufficient condition working as designed (never touching), not a bug; a clearance between
+samples is what the mission's margin is for (the boxes are inflated by it first).
 
 The model at horizon N: samples x_0..x_{N+1}, inputs u_0..u_N; x_N in the target set with
 p_N + v_N tau/2 inside the target box (the holdable part: one full-braking step stops it

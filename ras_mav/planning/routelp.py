@@ -51,7 +51,8 @@ class RouteLpParams:
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
     #                               mission's [avoid] margin (problem.margin)
-    max_up: int = 6  # LP horizons tried above the first estimate, >= 0
+    max_up: int = 6  # LP horizons tried above the first estimate (growing strides: up
+    #                  to 16 steps above it, then bisected back), >= 0
     max_down: int = 6  # LP horizons tried below a feasible one, >= 0
     estimate_scale: float = 1.0  # first horizon = scale * route time estimate, > 0
     use_cache: bool = True  # reuse the route geometry of a geometry seen before
@@ -190,15 +191,21 @@ def lp_inputs(
             out[:, axis] = u
         return out
 
-    best = None
-    n = n0
-    for _ in range(params.max_up + 1):
+    best, n, bad = None, n0, n0 - 1
+    for i in range(params.max_up + 1):  # upward, in growing strides: 1, 1, 2, 3, 4, ...
         best = attempt(n)
         if best is not None:
             break
-        n += 1
+        bad, n = n, n + max(1, i)
     if best is None:
         return None, count
+    while n - bad > 1:  # bisect back between the last refuted horizon and the feasible one
+        mid = (bad + n) // 2
+        lower = attempt(mid)
+        if lower is None:
+            bad = mid
+        else:
+            best, n = lower, mid
     for _ in range(params.max_down if n == n0 else 0):  # below n0 only if n0 worked
         if n - 1 < n_free:
             break
