@@ -139,3 +139,15 @@ def test_milp_fallback_when_the_lps_give_up():
     result = plan(problem, max_up=0, max_down=0, estimate_scale=0.2)
     assert result.status is PlanStatus.EXACT_SOLUTION and result.stats["method"] == "milp"
     assert verify(problem, result.plan).ok
+
+
+def test_serpentine_field_takes_the_lp_path():
+    # Three walls to weave around: a route with six corners, timed well above its estimate.
+    boxes = (Box(1.0, 1.4, 0.0, 4.2), Box(2.4, 2.8, 0.8, 5.0), Box(3.6, 4.0, 0.0, 4.2))
+    problem = Problem(DoubleIntegrator(0.1, 1.0, 1.0), Box(0, 5, 0, 5), boxes,
+                      Target(Box(4.2, 5.0, 0.0, 0.8), 0.1), np.array([0.5, 0.0, 0.5, 0.0]),
+                      margin=0.1)
+    result = plan(problem)
+    assert result.status is PlanStatus.EXACT_SOLUTION and result.stats["method"] == "lp"
+    verdict = verify(problem, result.plan)
+    assert verdict.ok and verdict.min_clearance >= 0.1 - 1e-6
