@@ -115,3 +115,12 @@ def test_contingency_every_state_has_a_clear_failsafe_stop(name):
         checks = check_trajectory(problem, states, u, 0.1).checks
         assert checks["avoid_between"].ok and checks["domain"].ok
     assert contingency_fraction(problem, result.plan) == 1.0
+
+
+def test_start_closer_to_a_box_than_a_coarse_step_bulges():
+    # 0.03 right of box 2: a 0.5 s coarse step's chord gap (0.031) does not fit there, so the
+    # multirate search must begin with fine steps (it used to run out of horizons).
+    problem = paper_problem((4.03, 0.0, 1.5, 0.0))
+    result = plan(problem, FAST)
+    assert result.status is PlanStatus.EXACT_SOLUTION, result.message
+    assert verify(problem, result.plan).ok

@@ -147,7 +147,11 @@ def _direct(problem: Problem, params: MultirateParams, stop: StopCondition) -> n
     dyn = problem.dynamics
     tau, c = dyn.tau_s, params.coarse_factor
     lb = axis_lower_bound(problem)
-    head = params.head_steps if np.any(problem.x0[[1, 3]] != 0) else 0
+    coarse_gap = dyn.u_max * (c * tau) ** 2 / 8.0
+    near = any(max(b.x_lo - problem.x0[0], problem.x0[0] - b.x_hi, b.y_lo - problem.x0[2],
+                   problem.x0[2] - b.y_hi) <= coarse_gap for b in problem.planning_boxes)
+    # fine head steps for a moving start, and for one too close to a box for a coarse step
+    head = params.head_steps if near or np.any(problem.x0[[1, 3]] != 0) else 0
     n_c = max(1, -(-int(np.ceil(params.slack * lb) - head) // c))
     found = None
     while head + c * n_c <= params.max_steps and not stop.expired(0):
