@@ -99,14 +99,15 @@ def compile_plan(plan: Plan, frame: FieldFrame, limits: VehicleLimits | None = N
     )
 
 
-def ned_track_to_field(frame: FieldFrame, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray,
-                       stretch: float = 1.0) -> np.ndarray:
+def ned_track_to_field(frame: FieldFrame, pos_ned_m: np.ndarray,
+                       vel_ned_mps: np.ndarray) -> np.ndarray:
     """Flown NED positions/velocities (M, 3) -> field states (M, 4) [px, vx, py, vy].
 
-    Velocities are scaled back by `stretch`, so a stretched flight is judged on the plan's
-    own time base (the inverse of compile_plan)."""
+    Velocities stay in real time: a flight stretched by the compiler is judged as flown
+    (sampled every tau * stretch), so |v| and |u| are checked against the mission's bounds
+    as the vehicle really moved, not on the plan's time base."""
     p = frame.from_ned(pos_ned_m)
-    v = frame.vec_from_ned(vel_ned_mps) * stretch
+    v = frame.vec_from_ned(vel_ned_mps)
     return np.column_stack([p[:, 0], v[:, 0], p[:, 1], v[:, 1]])
 
 

@@ -189,7 +189,12 @@ class _Flight:
             self._say(f"vehicle limits: {limits.accel_max_mps2:g} m/s², "
                       f"{limits.speed_max_mps:g} m/s per axis")
         self.limits = limits or VehicleLimits(1.0, 1.0)
-        self.stream = compile_plan(self.plan, self.m.frame, limits)
+        # Plan within a share of the vehicle's acceleration limit, so that the autopilot
+        # and the feedback term still have authority to correct errors: a near-time-optimal
+        # plan runs at the limit (measured: 0.6 m tracking error into a box without it).
+        h = self.m.flight.headroom
+        budget = VehicleLimits(self.limits.accel_max_mps2 * h, self.limits.speed_max_mps)
+        self.stream = compile_plan(self.plan, self.m.frame, budget)
         self.rec.attach(S.ATTACH_SETPOINTS, json.dumps(self.stream.to_dict()).encode(),
                         "application/json")
         for note in self.stream.notes:
@@ -432,8 +437,8 @@ class _Flight:
                                for i in range(3)])
         vel = np.column_stack([np.interp(grid, t, [st.vel_ned_mps[i] for st in track])
                                for i in range(3)])
-        states = ned_track_to_field(self.m.frame, pos, vel, s.stretch)
-        v = check_trajectory(self.m.problem, states, None, self.plan.tau_s,
+        states = ned_track_to_field(self.m.frame, pos, vel)
+        v = check_trajectory(self.m.problem, states, None, step,
                              rest_tol=FLOWN_REST_TOL, bound_tol=FLOWN_BOUND_TOL)
         v.extra.update({"samples": len(grid), "rest_tol": FLOWN_REST_TOL,
                         "bound_tol": FLOWN_BOUND_TOL, "stretch": s.stretch,

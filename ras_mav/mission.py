@@ -14,7 +14,7 @@ was found (DESIGN.md §3). Layout, with defaults:
                 planner's own parameters; [planner.<other>] tables for other planners
     [frame]     m_per_unit = 1, origin_ned_m = [0, 0], x_axis = "east", y_axis = "north",
                 alt_m = 2, rate_hz = 50
-    [flight]    stay_s = 5, speed = 1, land = true, track_error_max_m = 1.0
+    [flight]    stay_s = 5, speed = 1, land = true, track_error_max_m = 1.0, headroom = 0.8
     [flight.disturbances]  wind_ne_mps2 = [0, 0], gust_mps2 = 0, noise_pos_m = 0,
                 noise_vel_mps = 0, lag_s = 0, seed = 0
 """
@@ -75,6 +75,8 @@ class FlightConfig:
     speed: float = 1.0  # SITL speed factor
     land: bool = True  # land and disarm after the stay (else hold)
     track_error_max_m: float = 1.0  # abort to a hold beyond this tracking error
+    headroom: float = 0.8  # the stream uses at most this fraction of the vehicle's accel
+    #                        limit (time is stretched to fit); the rest is for corrections
     disturbances: Disturbances = field(default_factory=Disturbances)
 
 
@@ -256,7 +258,8 @@ def _frame(r: _Reader, data: dict[str, Any]) -> FieldFrame:
 
 
 def _flight(r: _Reader, t: dict[str, Any]) -> FlightConfig:
-    r.known(t, "flight", {"stay_s", "speed", "land", "track_error_max_m", "disturbances"})
+    r.known(t, "flight", {"stay_s", "speed", "land", "track_error_max_m", "headroom",
+                          "disturbances"})
     d = r.table(t, "disturbances", key_path="flight.disturbances")
     r.known(d, "flight.disturbances", {"wind_ne_mps2", "gust_mps2", "noise_pos_m",
                                        "noise_vel_mps", "lag_s", "seed"})
@@ -272,6 +275,7 @@ def _flight(r: _Reader, t: dict[str, Any]) -> FlightConfig:
         speed=r.positive(t, "flight.speed", 1.0),
         land=land,
         track_error_max_m=r.positive(t, "flight.track_error_max_m", 1.0),
+        headroom=_headroom(r, t),
         disturbances=Disturbances(
             wind_ne_mps2=(float(wind[0]), float(wind[1])),
             gust_mps2=r.nonneg(d, "flight.disturbances.gust_mps2", 0.0),
@@ -281,6 +285,13 @@ def _flight(r: _Reader, t: dict[str, Any]) -> FlightConfig:
             seed=r.integer(d, "flight.disturbances.seed", 0),
         ),
     )
+
+
+def _headroom(r: _Reader, t: dict[str, Any]) -> float:
+    value = r.positive(t, "flight.headroom", 0.8)
+    if value > 1.0:
+        raise MissionError(r.src, "flight.headroom", "a fraction in (0, 1]", value)
+    return value
 
 
 def _is_number(v: Any) -> bool:

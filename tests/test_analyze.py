@@ -18,10 +18,11 @@ from mcap.reader import make_reader
 from pymavlink import mavutil
 
 from ras_mav.analyze import export, report
-from ras_mav.analyze.session import axis_plan, record_flight, sitl_options_for
+from ras_mav.analyze.session import axis_plan, record_flight
 from ras_mav.cli.main import main
 from ras_mav.mission import load_mission
 from ras_mav.record import open_flight
+from ras_mav.sitl_process import SitlOptions
 from tests.conftest import ROOT, run_cli
 
 sys.path.insert(0, str(ROOT / "tests" / "corpus" / "mcap"))
@@ -53,7 +54,7 @@ def logs(tmp_path_factory):
     clip = d / "clip.mcap"
     truth = d / "clip.truth.csv"
     record_flight(mission, axis_plan(mission, CLIP_WAYPOINTS), clip,
-                  sitl_options_for(mission, 5.0), stay_s=1.0, truth_csv=truth)
+                  SitlOptions.for_mission(mission, 5.0, airborne=True), stay_s=1.0, truth_csv=truth)
     return {"clean": clean, "clip": clip, "truth": truth, "dir": d}
 
 

@@ -8,8 +8,8 @@ import pytest
 
 from ras_mav.analyze import replay as R
 from ras_mav.analyze import report
-from ras_mav.analyze.session import SitlProcess, free_udp_port
 from ras_mav.record import open_flight
+from ras_mav.sitl_process import SitlProcess, free_udp_port
 from tests.conftest import ROOT, run_cli
 
 

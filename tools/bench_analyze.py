@@ -19,9 +19,10 @@ import time
 from pathlib import Path
 
 from ras_mav.analyze import html, report
-from ras_mav.analyze.session import axis_plan, record_flight, sitl_options_for
+from ras_mav.analyze.session import axis_plan, record_flight
 from ras_mav.mission import load_mission
 from ras_mav.record import open_flight
+from ras_mav.sitl_process import SitlOptions
 
 ROOT = Path(__file__).resolve().parent.parent
 WAYPOINTS = [(4.5, 0.5), (4.5, 4.5)]
@@ -45,8 +46,8 @@ def main(argv: list[str] | None = None) -> int:
         path = work / f"flight-{int(dur)}s.mcap"
         t = time.perf_counter()
         if not (args.reuse and path.exists()):
-            record_flight(mission, plan, path, sitl_options_for(mission, args.speed),
-                          stay_s=max(1.0, dur - plan.duration_s))
+            options = SitlOptions.for_mission(mission, args.speed, airborne=True)
+            record_flight(mission, plan, path, options, stay_s=max(1.0, dur - plan.duration_s))
         gen_s = time.perf_counter() - t
         times, n_msgs, ok = [], 0, None
         for _ in range(args.repeat):

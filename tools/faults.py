@@ -39,6 +39,7 @@ from ras_mav.errors import LogFormatError  # noqa: E402
 from ras_mav.mission import load_mission  # noqa: E402
 from ras_mav.record.reader import open_flight  # noqa: E402
 from ras_mav.relay import Faults, Relay  # noqa: E402
+from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port  # noqa: E402
 
 FRAME = "\n[frame]\nm_per_unit = 1.0\norigin_ned_m = [0.0, 0.0]\nalt_m = 2.0\n"
 
@@ -110,50 +111,6 @@ def _scaled(f: Faults, speed: float) -> Faults:
                      "burst_mean_s": f.burst_mean_s / speed})
 
 
-class _Sitl:
-    """`python -m sim` with its events collected as they are printed."""
-
-    def __init__(self, target_port: int, speed: float, start_ne: tuple[float, float],
-                 truth: Path, seed: int) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim", "--listen", "0", "--target",
-             f"127.0.0.1:{target_port}", "--speed", f"{speed:g}", "--start",
-             f"{start_ne[0]:.6f},{start_ne[1]:.6f},0", "--truth-csv", str(truth),
-             "--seed", str(seed)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-            start_new_session=True)
-        self.lines: list[tuple[float, str]] = []
-        self.ready = threading.Event()
-        threading.Thread(target=self._read, daemon=True).start()
-        if not self.ready.wait(15):
-            raise RuntimeError("the SITL did not start")
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append((time.monotonic(), line.rstrip()))
-            if line.startswith("sitl: ready"):
-                self.ready.set()
-
-    def wait_event(self, text: str, timeout_s: float) -> float | None:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            for t, line in list(self.lines):
-                if text in line:
-                    return t
-            time.sleep(0.02)
-        return None
-
-    def stop(self, sig: int = signal.SIGTERM) -> int | None:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, sig)
-        try:
-            return self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            return self.proc.wait(5)
-
-
 def _truth_rows(paths: list[Path]) -> list[dict[str, str]]:
     rows: list[dict[str, str]] = []
     for p in paths:
@@ -177,16 +134,13 @@ def run_case(case: Case, mission_path: Path, speed: float, seed: int, work: Path
     mission_file.write_text(text + FRAME)
     mission = load_mission(mission_file)
     ne = mission.frame.to_ned(mission.problem.x0[[0, 2]])[:2]
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        gcs = s.getsockname()[1]
+    gcs = free_udp_port()
     relay = Relay(("127.0.0.1", gcs), _scaled(case.up, speed), _scaled(case.down, speed),
                   seed=seed).start()
     stats_file = work / "relay.json"
     truths = [work / "truth.csv"]
-    sitl = _Sitl(relay.vehicle_port, speed, (ne[0], ne[1]), truths[0], seed)
+    options = SitlOptions(speed=speed, start_ned_m=(float(ne[0]), float(ne[1]), 0.0), seed=seed)
+    sitl = SitlProcess(options, relay.vehicle_port, truths[0]).start()
     stop_stats = threading.Event()
 
     def write_stats() -> None:
@@ -218,7 +172,7 @@ def run_case(case: Case, mission_path: Path, speed: float, seed: int, work: Path
         elif case.kill == "sitl":
             sitl_exits.append(sitl.stop(signal.SIGKILL))
             truths.append(work / "truth-restarted.csv")
-            sitl = _Sitl(relay.vehicle_port, speed, (ne[0], ne[1]), truths[-1], seed)
+            sitl = SitlProcess(options, relay.vehicle_port, truths[-1]).start()
     try:
         out, err = fly.communicate(timeout=180)
     except subprocess.TimeoutExpired:

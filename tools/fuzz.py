@@ -39,17 +39,12 @@ sys.path.insert(0, str(ROOT))
 
 from ras_mav.mission import load_mission  # noqa: E402
 from ras_mav.record.reader import open_flight  # noqa: E402
+from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port  # noqa: E402
 from sim.fuzz import KINDS, MALFORMED_KINDS, hostile_datagrams  # noqa: E402
 
 FRAME = "\n[frame]\nm_per_unit = 1.0\norigin_ned_m = [0.0, 0.0]\nalt_m = 2.0\n"
 _ACCEPTED = ("t", "steps", "rx_datagrams", "rx_frames", "commands", "setpoints")
 GROUND_MODES = ["mode TAKEOFF", "mode LOITER", "mode OFFBOARD", "mode LAND"]  # fly's own
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def fuzz_run(signed: bool, count: int, seed: int, speed: float, work: Path) -> dict:
@@ -58,7 +53,7 @@ def fuzz_run(signed: bool, count: int, seed: int, speed: float, work: Path) -> d
     mission_file.write_text((ROOT / "missions" / "paper.toml").read_text() + FRAME)
     mission = load_mission(mission_file)
     ne = mission.frame.to_ned(mission.problem.x0[[0, 2]])[:2]
-    gcs = _free_port()
+    gcs = free_udp_port()
     key_args: list[str] = []
     if signed:
         key = work / "key.hex"
@@ -66,17 +61,9 @@ def fuzz_run(signed: bool, count: int, seed: int, speed: float, work: Path) -> d
         os.chmod(key, 0o600)
         key_args = ["--signing-key-file", str(key)]
     truth = work / "truth.csv"
-    sitl = subprocess.Popen(
-        [sys.executable, "-m", "sim", "--listen", "0", "--target", f"127.0.0.1:{gcs}",
-         "--speed", f"{speed:g}", "--start", f"{ne[0]:.6f},{ne[1]:.6f},0", "--truth-csv",
-         str(truth), *key_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        cwd=ROOT, start_new_session=True)
-    assert sitl.stdout is not None
-    ready = sitl.stdout.readline()
-    port = int(re.search(r"listen=127\.0\.0\.1:(\d+)", ready).group(1))
-    lines: list[str] = []
-    threading.Thread(target=lambda: lines.extend(ln.rstrip() for ln in sitl.stdout),
-                     daemon=True).start()
+    options = SitlOptions(speed=speed, start_ned_m=(float(ne[0]), float(ne[1]), 0.0))
+    sitl = SitlProcess(options, gcs, truth, extra_args=tuple(key_args)).start()
+    port = sitl.port
     kinds = KINDS if signed else MALFORMED_KINDS
     frames = [d for _, d in hostile_datagrams(np.random.default_rng(seed), count, kinds=kinds)]
     sent = {"vehicle": 0, "ground": 0}
@@ -84,7 +71,7 @@ def fuzz_run(signed: bool, count: int, seed: int, speed: float, work: Path) -> d
 
     def fuzz() -> None:
         # From arming on, paced to spread over the flight (about 25 vehicle seconds).
-        while not stop.is_set() and not any(ln.rstrip().endswith(" armed") for ln in lines):
+        while not stop.is_set() and "armed" not in sitl.events():
             time.sleep(0.01)
         t0, rate = time.monotonic(), count / (25.0 / speed)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -113,11 +100,10 @@ def fuzz_run(signed: bool, count: int, seed: int, speed: float, work: Path) -> d
         out, err = fly.communicate()
     stop.set()
     fuzzer.join()
-    os.killpg(sitl.pid, signal.SIGTERM)
-    sitl.wait(10)
-    time.sleep(0.1)
-    counters = dict(re.findall(r"(\w+)=(\d+)", lines[-1])) if lines else {}
-    events = [ln.split("s ", 1)[1] for ln in lines if ln.startswith("sitl: t=")]
+    sitl.stop()
+    last = sitl.lines[-1][1] if sitl.lines else ""
+    counters = dict(re.findall(r"(\w+)=(\d+)", last))
+    events = sitl.events()
     modes = [e for e in events if e.startswith("mode ")]
     result = json.loads(out[out.index("{"):]) if "{" in out else {}
     flight = open_flight(log)

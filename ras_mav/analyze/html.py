@@ -77,9 +77,10 @@ def figures(report: FlightReport, baseline: FlightReport | None = None) -> dict[
     t_f = r.spec.sample_t_s
     u_f = np.diff(s[:, [1, 3]], axis=0) / tau if len(s) > 1 else np.zeros((0, 2))
     plan = r.log.plan
-    if plan is not None:
-        t_p = np.arange(plan.n_steps + 1) * tau * r.timing.stretch
-        v_p, u_p = plan.states[:, [1, 3]], plan.inputs
+    if plan is not None:  # the plan as the stretched stream flies it, in real time
+        k = r.timing.stretch
+        t_p = np.arange(plan.n_steps + 1) * plan.tau_s * k
+        v_p, u_p = plan.states[:, [1, 3]] / k, plan.inputs / k**2
     else:
         t_p, v_p, u_p = t_f, np.zeros((len(t_f), 2)), np.zeros((0, 2))
     out["series"] = F.series_figure(t_p, v_p, u_p, t_f, s[:, [1, 3]], u_f, markers,

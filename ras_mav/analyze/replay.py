@@ -19,17 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from ras_mav.analyze.session import (
-    RecordedSession,
-    SitlOptions,
-    SitlProcess,
-    _sleep_until,
-    free_udp_port,
-)
+from ras_mav.analyze.session import RecordedSession, _sleep_until
 from ras_mav.analyze.spec import Track, interp_track, mission_of, timing_of, track_of
 from ras_mav.errors import LogFormatError, UsageError
 from ras_mav.record import FlightLog, Recorder, open_flight
 from ras_mav.record import schemas as S
+from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
 
 # Two flights of the same stream on the same seeded SITL differ by host scheduling jitter
 # (send times, the SITL's physics tick phase), which grows with the speed factor: measured
@@ -134,15 +129,9 @@ def sitl_options_of(log: FlightLog, speed: float = 1.0) -> SitlOptions:
     factor fitted from the log's clocks), times `speed`."""
     opts = SitlOptions.from_metadata(log.metadata.get("sitl", {}))
     if opts is None:
-        mission = mission_of(log)
-        d = mission.flight.disturbances
-        n, e, _ = mission.frame.to_ned(mission.problem.x0[[0, 2]])
+        autopilot = log.metadata.get("vehicle", {}).get("autopilot", "px4")
         rate = timing_of(log, track_of(log)).clock.rate
-        opts = SitlOptions(speed=round(rate, 2), start_ned_m=(float(n), float(e), 0.0),
-                           seed=d.seed, wind_ne_mps2=tuple(d.wind_ne_mps2),
-                           gust_mps2=d.gust_mps2, noise_pos_m=d.noise_pos_m,
-                           noise_vel_mps=d.noise_vel_mps, lag_s=d.lag_s,
-                           autopilot=log.metadata.get("vehicle", {}).get("autopilot", "px4"))
+        opts = SitlOptions.for_mission(mission_of(log), round(rate, 2), autopilot)
     opts.speed *= speed
     return opts
 

@@ -1,7 +1,6 @@
 """A recorded MAVLink session against a SITL process: the shared I/O edge of replay and tests.
 
-`SitlProcess` runs `python -m sim` on 127.0.0.1 (its own process, so the vehicle's physics
-does not share a GIL with the ground side) and always ends it. `RecordedSession` joins a
+`RecordedSession` joins a
 Link to a Recorder the way a flight log expects: every frame on /mavlink/*, each
 LOCAL_POSITION_NED as a /vehicle/state (with the last HEARTBEAT's mode and armed bit), each
 STATUSTEXT on /log. `fly_stream` is a minimal scripted offboard flight of a compiled stream
@@ -13,9 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import socket
-import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,86 +27,8 @@ from ras_mav.mission import Mission
 from ras_mav.plan import Plan
 from ras_mav.record import Recorder
 from ras_mav.record import schemas as S
+from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
 from ras_mav.verify import simulate
-
-
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-@dataclass
-class SitlOptions:
-    """What a SITL run needs to be reproduced; recorded as the log's `sitl` metadata."""
-
-    speed: float = 1.0
-    start_ned_m: tuple[float, float, float] = (0.0, 0.0, -2.0)
-    seed: int = 0
-    wind_ne_mps2: tuple[float, float] = (0.0, 0.0)
-    gust_mps2: float = 0.0
-    noise_pos_m: float = 0.0
-    noise_vel_mps: float = 0.0
-    lag_s: float = 0.0
-    autopilot: str = "px4"
-
-    def argv(self) -> list[str]:
-        n, e, d = self.start_ned_m
-        out = ["--speed", f"{self.speed:g}", "--start", f"{n!r},{e!r},{d!r}",
-               "--seed", str(self.seed), "--autopilot", self.autopilot]
-        if any(self.wind_ne_mps2):
-            out += ["--wind", f"{self.wind_ne_mps2[0]!r},{self.wind_ne_mps2[1]!r}"]
-        if self.gust_mps2:
-            out += ["--gust", f"{self.gust_mps2!r}"]
-        if self.noise_pos_m:
-            out += ["--noise-pos", f"{self.noise_pos_m!r}"]
-        if self.noise_vel_mps:
-            out += ["--noise-vel", f"{self.noise_vel_mps!r}"]
-        if self.lag_s:
-            out += ["--lag-s", f"{self.lag_s!r}"]
-        return out
-
-    def to_metadata(self) -> dict[str, str]:
-        return {"options": json.dumps(self.__dict__)}
-
-    @classmethod
-    def from_metadata(cls, meta: dict[str, str]) -> SitlOptions | None:
-        try:
-            d = json.loads(meta["options"])
-            d["start_ned_m"] = tuple(d["start_ned_m"])
-            d["wind_ne_mps2"] = tuple(d["wind_ne_mps2"])
-            return cls(**d)
-        except (KeyError, TypeError, ValueError):
-            return None
-
-
-class SitlProcess:
-    """`python -m sim` sending to 127.0.0.1:target_port; stopped (then killed) on exit."""
-
-    def __init__(self, options: SitlOptions, target_port: int,
-                 truth_csv: Path | None = None) -> None:
-        argv = [sys.executable, "-m", "sim", "--listen", "0", "--target",
-                f"127.0.0.1:{target_port}", *options.argv()]
-        if truth_csv is not None:
-            argv += ["--truth-csv", str(truth_csv)]
-        self.argv = argv
-        self.proc: subprocess.Popen[bytes] | None = None
-
-    def __enter__(self) -> SitlProcess:
-        self.proc = subprocess.Popen(self.argv, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.proc is None or self.proc.poll() is not None:
-            return
-        self.proc.terminate()
-        try:
-            self.proc.wait(5)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
 
 
 @dataclass
@@ -320,13 +238,3 @@ def record_flight(mission: Mission, plan: Plan, log_path: Path, options: SitlOpt
         finally:
             session.close()
     return log_path
-
-
-def sitl_options_for(mission: Mission, speed: float) -> SitlOptions:
-    """SITL options that start the vehicle hovering at the mission's start, with its
-    disturbances."""
-    d = mission.flight.disturbances
-    start = mission.frame.to_ned(mission.problem.x0[[0, 2]])
-    return SitlOptions(speed=speed, start_ned_m=tuple(float(v) for v in start), seed=d.seed,
-                       wind_ne_mps2=tuple(d.wind_ne_mps2), gust_mps2=d.gust_mps2,
-                       noise_pos_m=d.noise_pos_m, noise_vel_mps=d.noise_vel_mps, lag_s=d.lag_s)

@@ -5,8 +5,8 @@ the ground's receive time (`t_mono_ns`); setpoints carry the stream's own time (
 the first streamed setpoint) and the ground's send time. A straight-line fit of vehicle time
 against ground time (its slope is the SITL speed factor) puts all three on the vehicle's
 clock, which is the one the dynamics run on. The flown track is judged from the stream's
-t_s = 0 to the last setpoint sent before landing, at the plan's tau (times the compiler's
-stretch, whose velocities are scaled back; see compiler.ned_track_to_field).
+t_s = 0 to the last setpoint sent before landing, every tau times the compiler's stretch,
+with velocities as flown (see compiler.ned_track_to_field).
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ class SpecResult:
     verdict: Verdict
     samples: np.ndarray  # (N+1, 4) flown field states at the check's sample times
     sample_t_s: np.ndarray  # (N+1,) stream time of each sample
-    tau_s: float
+    tau_s: float  # the step between samples: the plan's tau times the compiler's stretch
     boxes: list[BoxClearance]
     first_violation_state: dict[str, Any] | None
     notes: list[str] = field(default_factory=list)
@@ -205,8 +205,8 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
     n = max(n, 0)
     t_v = timing.t0_vehicle_s + np.arange(n + 1) * step_v
     pos, vel = interp_track(track, t_v)
-    samples = ned_track_to_field(mission.frame, pos, vel, timing.stretch)
-    verdict = check_trajectory(prob, samples, None, tau, rest_tol=FLOWN_REST_TOL,
+    samples = ned_track_to_field(mission.frame, pos, vel)
+    verdict = check_trajectory(prob, samples, None, step_v, rest_tol=FLOWN_REST_TOL,
                                bound_tol=FLOWN_BOUND_TOL)
     verdict.extra["bound_tol"] = FLOWN_BOUND_TOL
     sample_t = np.arange(n + 1) * tau * timing.stretch
@@ -241,4 +241,4 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
             c.first_time_s = float(sample_t[c.first_step])
     if log.truncated:
         notes.append("log truncated: the track ends where the recovered data ends")
-    return SpecResult(verdict, samples, sample_t, tau, boxes, fv_state, notes)
+    return SpecResult(verdict, samples, sample_t, step_v, boxes, fv_state, notes)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from ras_mav.analyze import export, html, report
 from ras_mav.analyze.salvage import salvage
@@ -29,6 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=20.0, metavar="HZ",
                    help="clock of merged.csv (default 20 Hz)")
     p.add_argument("--tlog", metavar="OUT.tlog", help="export every frame as a QGC .tlog")
+    p.add_argument("--figures", metavar="DIR", help="write the report's figures as PNG files")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--baseline", metavar="OTHER.mcap",
                    help="compare the metrics and overlay the flown path of another log")
@@ -52,6 +54,14 @@ def run(args: argparse.Namespace) -> int:
         comparison = report.compare(rep, base)
     if args.report:
         html.write_html(args.report, rep, base, comparison)
+    if args.figures:
+        out = Path(args.figures)
+        out.mkdir(parents=True, exist_ok=True)
+        for name, png in html.figures(rep, base).items():
+            tmp = out / f".{name}.png.tmp"
+            tmp.write_bytes(png)
+            tmp.replace(out / f"{name}.png")
+        print(f"analyze: figures in {out}", file=sys.stderr)
     if args.csv:
         files = export.write_csv_dir(rep, args.csv, args.rate)
         print(f"analyze: {len(files)} CSV files in {args.csv}", file=sys.stderr)

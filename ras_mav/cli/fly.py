@@ -9,13 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import signal
-import socket
-import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 from ras_mav.cli._common import print_json
@@ -28,6 +22,7 @@ from ras_mav.mission import Mission, load_mission
 from ras_mav.plan import Plan
 from ras_mav.planning import solve_mission
 from ras_mav.record import Recorder
+from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
 from ras_mav.verify import verify
 
 DEFAULT_MISSION = "missions/paper.toml"
@@ -81,10 +76,11 @@ def run(args: argparse.Namespace) -> int:
         else:
             sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file)
             clock_rate = speed
-        result = _fly_logged(mission, plan, url, log, args, clock_rate, key)
+        sitl_meta = sitl.options.to_metadata() if sitl is not None else None
+        result = _fly_logged(mission, plan, url, log, args, clock_rate, key, sitl_meta)
     finally:
         if sitl is not None:
-            _stop(sitl)
+            sitl.stop()
     _report(result, log, args.json)
     if result.interrupted:
         return 130
@@ -120,7 +116,8 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
 
 
 def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argparse.Namespace,
-                clock_rate: float | None, key: bytes | None = None) -> FlightResult:
+                clock_rate: float | None, key: bytes | None = None,
+                sitl_meta: dict[str, str] | None = None) -> FlightResult:
     tty = sys.stderr.isatty()
 
     def progress(line: str) -> None:
@@ -138,6 +135,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
         link = open_link(url, tap=rec.frame, signing_key=key)
         rec.metadata("signing", {"enabled": str(key is not None).lower(),
                                  "key_id": link.signing_key_id or ""})
+        if sitl_meta is not None:
+            rec.metadata("sitl", sitl_meta)
         try:
             return fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
                        progress=progress, heartbeat_timeout_s=args.timeout)
@@ -164,74 +163,15 @@ def _attach(rec: Recorder, path: Path) -> None:
     rec.attach(path.name, data, media)
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _start_sitl(mission: Mission, speed: float, autopilot: str,
-                key_file: str | None = None) -> tuple[subprocess.Popen, str]:
+                key_file: str | None = None) -> tuple[SitlProcess, str]:
     """`python -m sim` at the mission's start (on the ground), sending to a fresh port."""
-    port = _free_udp_port()
-    x0 = mission.problem.x0
-    n, e, _ = mission.frame.to_ned(x0[[0, 2]])
-    d = mission.flight.disturbances
-    cmd = [sys.executable, "-m", "sim", "--autopilot", autopilot, "--speed", f"{speed:g}",
-           "--listen", "0", "--target", f"127.0.0.1:{port}", "--start", f"{n:.6f},{e:.6f},0",
-           "--seed", str(d.seed)]
-    if key_file:
-        cmd += ["--signing-key-file", key_file]
-    if any(d.wind_ne_mps2):
-        cmd += ["--wind", f"{d.wind_ne_mps2[0]:g},{d.wind_ne_mps2[1]:g}"]
-    if d.gust_mps2:
-        cmd += ["--gust", f"{d.gust_mps2:g}"]
-    if d.noise_pos_m:
-        cmd += ["--noise-pos", f"{d.noise_pos_m:g}"]
-    if d.noise_vel_mps:
-        cmd += ["--noise-vel", f"{d.noise_vel_mps:g}"]
-    if d.lag_s:
-        cmd += ["--lag-s", f"{d.lag_s:g}"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    ready: list[str] = []
-
-    def read_ready() -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            if not ready and line.startswith("sitl: ready"):
-                ready.append(line.strip())
-        # keep draining so the child never blocks on a full pipe
-
-    threading.Thread(target=read_ready, daemon=True).start()
-    deadline = time.monotonic() + 15.0
-    while not ready and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.02)
-    if not ready:
-        err = proc.stderr.read() if proc.poll() is not None and proc.stderr else ""
-        _stop(proc)
-        raise LinkError(f"the built-in SITL did not start ({err.strip().splitlines()[-1:]})")
+    port = free_udp_port()
+    options = SitlOptions.for_mission(mission, speed, autopilot)
+    extra = ("--signing-key-file", key_file) if key_file else ()
+    sitl = SitlProcess(options, port, extra_args=extra).start()
     print(f"sitl: started (speed {speed:g}, {autopilot}), link udpin:127.0.0.1:{port}")
-    return proc, f"udpin:127.0.0.1:{port}"
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(5.0)
-        except (subprocess.TimeoutExpired, ProcessLookupError):
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait(5.0)
-    for pipe in (proc.stdout, proc.stderr):
-        if pipe is not None:
-            try:
-                pipe.close()
-            except OSError:
-                pass
+    return sitl, f"udpin:127.0.0.1:{port}"
 
 
 def _report(result: FlightResult, log: Path, as_json: bool) -> None:
