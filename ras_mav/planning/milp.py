@@ -200,15 +200,15 @@ def axis_lower_bound(problem: Problem, x0: np.ndarray | None = None) -> int:
     """
     start = problem.x0 if x0 is None else x0
     dyn, tb = problem.dynamics, problem.target.box
-    t_x = _free_time(float(start[0]), float(start[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max)
-    t_y = _free_time(float(start[2]), float(start[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max)
+    t_x = free_time(float(start[0]), float(start[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max)
+    t_y = free_time(float(start[2]), float(start[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max)
     n = max(0, int(np.floor(max(t_x, t_y) / dyn.tau_s)) - 1)
     while solve_horizon(problem, n, boxes=[], x0=start).status != "feasible":
         n += 1
     return n
 
 
-def _free_time(p: float, v: float, lo: float, hi: float, a: float, vmax: float) -> float:
+def free_time(p: float, v: float, lo: float, hi: float, a: float, vmax: float) -> float:
     """Continuous-time minimum time to come to rest inside [lo, hi] (a lower bound)."""
     stop = p + v * abs(v) / (2 * a)
     if lo <= stop <= hi:

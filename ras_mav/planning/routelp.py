@@ -37,7 +37,7 @@ from ras_mav.planning import multirate
 from ras_mav.planning.axis_lp import solve_axis
 from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
 from ras_mav.planning.feasibility import classify
-from ras_mav.planning.milp import _free_time, finish_plan
+from ras_mav.planning.milp import finish_plan, free_time
 from ras_mav.planning.registry import PlannerSpec, register
 from ras_mav.planning.route import axis_bounds, geometry, profile_time, route, timed_points
 
@@ -161,8 +161,8 @@ def lp_inputs(
         if scale > 0 else 0.0
     length = float(np.sum(np.max(np.abs(np.diff(path, axis=0)), axis=1)))
     t_route = profile_time(length, s0, dyn.u_max, dyn.v_max)
-    t_axes = (_free_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
-              _free_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
+    t_axes = (free_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
+              free_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
     t_free = max(t_axes)
     order = (0, 1) if t_axes[0] >= t_axes[1] else (1, 0)  # the critical axis fails first
     n_free = max(1, int(math.floor(t_free / dyn.tau_s)) - 1)
