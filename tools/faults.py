@@ -54,6 +54,7 @@ class Case:
     expect_failsafe: bool = False
     planner: str | None = None  # e.g. "multirate" with contingency
     contingency: bool = False
+    fault_after_s: float = 3.0  # vehicle seconds after OFFBOARD at which a trigger fires
 
 
 @dataclass
@@ -102,6 +103,20 @@ def cases(quick: bool) -> list[Case]:
         Case("ground SIGKILL, contingency plan", kill="ground", expect_failsafe=True,
              planner="multirate", contingency=True),
     ]
+
+
+def sweep_cases(n: int) -> list[Case]:
+    """A permanent outage at n times along the flight, for the default plan and for a
+    plan with contingency stops: where can the failsafe's 1 s coast end in a box?"""
+    out = []
+    for planner, cont in ((None, False), ("multirate", True)):
+        label = "contingency plan" if cont else "default plan"
+        for i in range(n):
+            t = 1.0 + i * 7.0 / max(1, n - 1)
+            out.append(Case(f"outage at {t:.1f} s, {label}", outage_s=math.inf,
+                            expect_failsafe=True, planner=planner, contingency=cont,
+                            fault_after_s=t))
+    return out
 
 
 def _scaled(f: Faults, speed: float) -> Faults:
@@ -162,7 +177,7 @@ def run_case(case: Case, mission_path: Path, speed: float, seed: int, work: Path
     sitl_exits: list[int | None] = []
     t_off = sitl.wait_event("mode OFFBOARD", 60.0)
     if t_off is not None and (case.outage_s is not None or case.kill):
-        time.sleep(max(0.0, t_off + 3.0 / speed - time.monotonic()))  # 3 s into the stream
+        time.sleep(max(0.0, t_off + case.fault_after_s / speed - time.monotonic()))
         fault_at = time.monotonic()
         if case.outage_s is not None:
             relay.start_outage(case.outage_s / speed if math.isfinite(case.outage_s)
@@ -261,10 +276,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="a short seeded subset")
     ap.add_argument("--only", help="run the cases whose name contains this")
+    ap.add_argument("--sweep", type=int, metavar="N",
+                    help="instead: a permanent outage at N times along the flight, default "
+                    "plan and contingency plan")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--keep", help="keep the work files in this folder")
     args = ap.parse_args(argv)
-    chosen = [c for c in cases(args.quick) if not args.only or args.only in c.name]
+    pool = sweep_cases(args.sweep) if args.sweep else cases(args.quick)
+    chosen = [c for c in pool if not args.only or args.only in c.name]
     base = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="ras-mav-faults-"))
     rows = []
     for i, case in enumerate(chosen):

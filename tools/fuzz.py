@@ -70,10 +70,10 @@ def fuzz_run(signed: bool, count: int, seed: int, speed: float, work: Path) -> d
     stop = threading.Event()
 
     def fuzz() -> None:
-        # From arming on, paced to spread over the flight (about 25 vehicle seconds).
+        # From arming on, paced to spread over the flight (about 15 vehicle seconds of it).
         while not stop.is_set() and "armed" not in sitl.events():
             time.sleep(0.01)
-        t0, rate = time.monotonic(), count / (25.0 / speed)
+        t0, rate = time.monotonic(), count / (15.0 / speed)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             for i, data in enumerate(frames):
                 if stop.is_set():

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import io
 import json
 import os
@@ -100,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     flights, flown_s, t0 = [], 0.0, time.monotonic()
     while flown_s < args.flight_min * 60.0:
         row = one_flight(mission, plan, args.speed, log)
+        gc.collect()
+        row["rss_mb"] = rss_mb()
         flights.append(row)
         flown_s += row["flight_time_s"] + 10.0  # + takeoff, go to start, land (about 10 s)
         if rss_after_first is None:
@@ -107,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     time.sleep(0.5)
     end = {"rss_mb": rss_mb(), "threads": threading.active_count(), "fds": open_fds(),
            "children": children()}
+    rss = [r["rss_mb"] for r in flights]
+    half = len(rss) // 2
     lost_frames = sum(r["frames_seen"] - r["frames_logged"] for r in flights)
     lost_messages = sum(r["messages_written"] - r["messages_read"] for r in flights)
     report = {
@@ -117,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         "all_ok": all(r["ok"] and r["analyze_exit"] == 0 for r in flights),
         "start": start,
         "rss_after_first_mb": rss_after_first,
+        "rss_median_first_half_mb": statistics.median(rss[:max(1, half)]),
+        "rss_median_second_half_mb": statistics.median(rss[half:]),
+        "rss_per_flight_mb": rss,
         "end": end,
         "lost_frames": lost_frames,
         "lost_messages": lost_messages,
@@ -130,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
         print("| measure | start | end |\n|---|---|---|")
         print(f"| RSS (MB) | {start['rss_mb']:.1f} (after 1st flight "
               f"{rss_after_first:.1f}) | {end['rss_mb']:.1f} |")
+        print(f"| RSS median over the first / second half of the flights (MB) | "
+              f"{report['rss_median_first_half_mb']:.1f} | "
+              f"{report['rss_median_second_half_mb']:.1f} |")
         print(f"| threads | {start['threads']} | {end['threads']} |")
         print(f"| open fds | {start['fds']} | {end['fds']} |")
         print(f"| child processes | 0 | {len(end['children'])} |")
@@ -137,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
               f"at speed {args.speed:g} in {report['wall_min']} min wall; all flown and "
               f"analysed OK: {report['all_ok']}; lost frames {lost_frames}, lost messages "
               f"{lost_messages}, truncated logs {report['truncated_logs']}.")
+        for r in report["failures"]:
+            print(f"- flight not OK: {r['reason']} (analyze exit {r['analyze_exit']})")
     leak_free = (end["threads"] <= start["threads"] and end["fds"] <= start["fds"] + 2
                  and not end["children"])
     return 0 if report["all_ok"] and leak_free and lost_frames == 0 and lost_messages == 0 \

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ras_mav.analyze import export, html, report
+from ras_mav.analyze import export, report
 from ras_mav.analyze.salvage import salvage
 from ras_mav.cli._common import print_json
 from ras_mav.errors import UsageError
@@ -44,6 +44,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.rate > 0:
         raise UsageError("--rate", "a positive number of Hz", args.rate)
+    from ras_mav.analyze import html  # matplotlib: only when a figure is drawn
+
     log = open_flight(args.log)
     if args.salvage:
         print(salvage(args.log, args.salvage).line(args.salvage), file=sys.stderr)
