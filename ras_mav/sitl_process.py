@@ -91,9 +91,10 @@ class SitlProcess:
     """`python -m sim` sending to 127.0.0.1:target_port; use as a context manager."""
 
     def __init__(self, options: SitlOptions, target_port: int, truth_csv: Path | None = None,
-                 extra_args: tuple[str, ...] = (), ready_timeout_s: float = 15.0) -> None:
+                 extra_args: tuple[str, ...] = (), ready_timeout_s: float = 15.0,
+                 command: tuple[str, ...] = ("-m", "sim")) -> None:
         self.options = options
-        self.argv = [sys.executable, "-m", "sim", "--listen", "0", "--target",
+        self.argv = [sys.executable, *command, "--listen", "0", "--target",
                      f"127.0.0.1:{target_port}", *options.argv(), *extra_args]
         if truth_csv is not None:
             self.argv += ["--truth-csv", str(truth_csv)]

@@ -63,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
     speed = args.speed if args.speed is not None else mission.flight.speed
     if not (math.isfinite(speed) and speed > 0):
         raise UsageError("--speed", "a positive number", args.speed)
-    if args.connect and not mission.frame.explicit:
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise UsageError("--timeout", "a positive number of seconds", args.timeout)
+    if args.connect is not None and not mission.frame.explicit:
         raise UsageError("--connect", "a mission with an explicit [frame] (m_per_unit, "
                          "origin_ned_m, alt_m) to fly a real endpoint",
                          f"no complete [frame] in {mission.path}")
@@ -71,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     key = load_key_file(args.signing_key_file) if args.signing_key_file else None
     sitl = None
     try:
-        if args.connect:
+        if args.connect is not None:
             url, clock_rate = args.connect, args.speed
         else:
             sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file)

@@ -45,6 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     except RasMavError as exc:
         print(f"ras-mav {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_status
+    except OSError as exc:  # a path the user gave cannot be read or written
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"ras-mav {args.command}: error:{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"ras-mav {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -239,10 +239,14 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
     if not url.startswith(forms):
         raise LinkError(f"{url}: expected a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, "
                         "tcp:HOST:PORT or a serial device)")
+    if url.startswith(("udpin:", "udpout:", "udp:", "tcp:", "tcpin:")):
+        host, _, port = url.split(":", 1)[1].rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise LinkError(f"{url}: expected HOST:PORT with a port in 1-65535")
     try:
         conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid,
                                           autoreconnect=False, retries=0)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, OverflowError, ImportError) as exc:
         raise LinkError(f"{url}: cannot open ({_reason(exc)})") from None
     return Link(url, conn, tap, sysid, compid, signing_key)
 
