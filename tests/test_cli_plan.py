@@ -12,7 +12,8 @@ FIGURES = ("plan.png", "path.png", "inputs.png", "velocities.png", "positions.pn
 
 def test_plan_writes_a_verified_plan_and_five_figures(tmp_path, paper_path):
     out = tmp_path / "p"
-    r = run_cli("plan", str(paper_path), "--out", str(out), "--seed", "3")
+    r = run_cli("plan", str(paper_path), "--out", str(out), "--seed", "3", "--planner",
+                "rrt-paper")
     assert r.returncode == 0, r.stderr
     assert "plan found" in r.stdout and "VERIFIED" in r.stdout
     data = json.loads((out / "plan.json").read_text())
@@ -32,6 +33,18 @@ def test_plan_writes_a_verified_plan_and_five_figures(tmp_path, paper_path):
     assert verdict["min_clearance"] >= 0
 
 
+def test_default_planner_plans_the_paper_mission(tmp_path, paper_path):
+    from ras_mav.planning import registry
+
+    r = run_cli("plan", str(paper_path), "--out", str(tmp_path), "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["planner"] == registry.DEFAULT_PLANNER and s["verified"]
+    assert s["verdict"]["min_clearance"] >= 0.1 - 1e-6  # the mission's margin is kept
+    for name in FIGURES:
+        assert (tmp_path / name).stat().st_size > 10_000
+
+
 def test_plan_json_output_and_start_override(tmp_path, paper_path):
     r = run_cli("plan", str(paper_path), "--out", str(tmp_path), "--start", "0.5,0,4.5,0",
                 "--json", "--no-figures", "--seed", "2")
@@ -43,7 +56,8 @@ def test_plan_json_output_and_start_override(tmp_path, paper_path):
 
 
 def test_no_path_found_exits_1_and_draws_the_tree(tmp_path, paper_path):
-    r = run_cli("plan", str(paper_path), "--out", str(tmp_path), "--max-iterations", "30")
+    r = run_cli("plan", str(paper_path), "--out", str(tmp_path), "--max-iterations", "30",
+                "--planner", "rrt-paper")
     assert r.returncode == 1
     assert "not found" in r.stdout
     assert not (tmp_path / "plan.json").exists()
@@ -67,7 +81,7 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, paper_path):
         ("plan", str(paper_path), "--start", "1,2,3"),
         ("plan", str(paper_path), "--start", "1.5,0,1.5,0"),
         ("plan", str(paper_path), "--planner", "dijkstra"),
-        ("plan", str(paper_path), "--param", "goal_bias=2"),
+        ("plan", str(paper_path), "--planner", "rrt-paper", "--param", "goal_bias=2"),
         ("plan", str(paper_path), "--param", "nonsense"),
         ("plan", str(tmp_path / "missing.toml")),
         ("verify", str(tmp_path / "missing.json"), "--mission", str(paper_path)),
