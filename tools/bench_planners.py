@@ -19,10 +19,12 @@ import argparse
 import statistics
 import time
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
-from ras_mav.model import Box, DoubleIntegrator, Problem, Target
+from ras_mav.mission import load_mission
+from ras_mav.model import Problem
 from ras_mav.planning import registry
 from ras_mav.planning.base import PlanStatus, StopCondition, start_problem
 from ras_mav.planning.contingency import contingency_fraction
@@ -33,10 +35,12 @@ FAST = "route-lp"  # the default planner
 RANDOMISED = {"rrt-paper"}  # planners whose seed changes the plan
 
 
+_PAPER = load_mission(Path(__file__).resolve().parent.parent / "missions" / "paper.toml")
+
+
 def paper_problem(x0) -> Problem:
-    boxes = (Box(1, 2, 1, 2), Box(1, 2, 3, 5), Box(3, 4, 1, 2), Box(3, 4, 2.5, 3.5))
-    return Problem(DoubleIntegrator(0.1, 1.0, 1.0), Box(0, 5, 0, 5), boxes,
-                   Target(Box(4, 5, 4, 5), 0.1), np.array(x0, float))
+    """The paper's field from missions/paper.toml, at the paper's zero margin, from x0."""
+    return _PAPER.problem.with_margin(0.0).with_start(np.array(x0, float))
 
 
 def random_starts(rng: np.random.Generator, n: int, moving: bool) -> list[np.ndarray]:
