@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from ras_mav import __version__
@@ -45,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     except RasMavError as exc:
         print(f"ras-mav {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_status
+    except BrokenPipeError:  # `ras-mav ... | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except OSError as exc:  # a path the user gave cannot be read or written
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"ras-mav {args.command}: error:{where}: {exc.strerror or exc}", file=sys.stderr)

@@ -10,6 +10,7 @@ from ras_mav.cli._common import parse_floats, parse_param, print_json
 from ras_mav.errors import MissionError, UsageError
 from ras_mav.mission import load_mission, make_planner_params
 from ras_mav.planning import registry, solve_mission
+from ras_mav.planning.contingency import contingency_fraction
 from ras_mav.verify import verify
 
 
@@ -24,6 +25,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="planner parameter, repeatable (e.g. --param goal_bias=0.1)")
     p.add_argument("--max-iterations", type=int, help="shorthand for --param max_iterations=N")
+    p.add_argument("--contingency", action="store_true",
+                   help="every plan state keeps a clear failsafe stop (1 s coast, then full "
+                   "braking); shorthand for --param contingency=true")
     p.add_argument("--out", default="out/plan", help="output folder (default: out/plan)")
     p.add_argument("--no-figures", action="store_true", help="write plan.json only")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -40,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
     values = dict(parse_param("--param", t) for t in args.param)
     if args.max_iterations is not None:
         values["max_iterations"] = args.max_iterations
+    if args.contingency:
+        values["contingency"] = True
     base = mission.planner.params_for(name)
     if dataclasses.is_dataclass(base):
         values = {**dataclasses.asdict(base), **values}
@@ -85,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
         "flight_duration_s": result.plan.duration_s if result.plan else None,
         "reach_time_s": result.plan.reach_time_s if result.plan else None,
         "verdict": verdict.to_dict() if verdict else None,
+        "contingency_fraction": (contingency_fraction(problem, result.plan)
+                                 if result.plan is not None else None),
         "files": [str(f) for f in files],
     }
     if args.json:
@@ -105,6 +113,8 @@ def _print_summary(s: dict, verdict) -> None:
     if s["found"]:
         print(f"  flight {s['flight_duration_s']:.1f} s (reach at {s['reach_time_s']:.1f} s, "
               f"then brake to rest in the target)")
+        print(f"  failsafe stops: {s['contingency_fraction']:.0%} of states keep a clear stop "
+              f"after a 1 s coast")
         print(f"  verifier: {'VERIFIED' if verdict.ok else 'FAILED'}")
         for line in verdict.summary_lines():
             print("  " + line)
