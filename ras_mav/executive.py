@@ -23,7 +23,7 @@ import numpy as np
 from ras_mav import __version__
 from ras_mav.compiler import compile_plan, ned_track_to_field
 from ras_mav.link import _protocol as P
-from ras_mav.link.action import Action
+from ras_mav.link.action import Action, ActionResult
 from ras_mav.link.offboard import Offboard, Sent
 from ras_mav.link.telemetry import Telemetry, VehicleClock, VehicleState
 from ras_mav.link.transport import Link
@@ -209,12 +209,13 @@ class _Flight:
             if not r.ok:
                 raise Abort(f"vehicle refused GUIDED: {r.result.lower()}")
         self._enter("arm")
-        r = self.action.arm()
+        r = self._acked_or_seen(self.action.arm(), lambda t: t.armed, 2.0)
         if not r.ok:
             raise Abort(f"vehicle refused to arm: {r.result.lower().replace('_', ' ')}")
         self._enter("takeoff")
         alt = self.m.frame.alt_m
-        r = self.action.takeoff(alt)
+        r = self._acked_or_seen(self.action.takeoff(alt), lambda t: t.state is not None
+                                and t.state.pos_ned_m[2] < -0.1, 3.0)
         if not r.ok:
             raise Abort(f"vehicle refused to take off: {r.result.lower().replace('_', ' ')}")
         self._watch_until(lambda st: abs(st.pos_ned_m[2] + alt) < 0.15
@@ -266,6 +267,18 @@ class _Flight:
             self.action.disarm()
         self._enter("done")
         self._say("landed and disarmed")
+
+    def _acked_or_seen(self, r: ActionResult, seen: Callable[[Telemetry], bool],
+                       vehicle_s: float) -> ActionResult:
+        """A command whose every ACK was lost but whose effect telemetry shows counts as
+        accepted (measured: under 20 % loss the ACK of a takeoff and both retries went
+        missing while the vehicle was already climbing)."""
+        if r.ok or r.result != "TIMEOUT":
+            return r
+        if self.tel.wait(seen, self._vehicle_timeout(vehicle_s)):
+            self._say(f"{r.what}: no ACK, but telemetry shows it done", S.WARNING)
+            return ActionResult(r.what, "ACCEPTED")
+        return r
 
     def _safe_hold(self, land: bool) -> None:
         self._enter("abort")

@@ -34,7 +34,7 @@ class Action:
     """Commands to one vehicle; its identity and mode names come from telemetry."""
 
     def __init__(self, link: Link, telemetry: Telemetry, timeout_s: float = 1.0,
-                 retries: int = 3) -> None:
+                 retries: int = 5) -> None:
         self.link, self.telemetry = link, telemetry
         self.timeout_s, self.retries = timeout_s, retries
 
