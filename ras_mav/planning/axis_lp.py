@@ -16,6 +16,18 @@ under a millisecond. The matrix depends only on N and tau and is built once; Sci
 compiled HiGHS module takes the model directly (no `linprog` input checking), with
 `scipy.optimize.milp` as the fallback where that module is absent. SciPy is imported only
 when an LP is solved.
+
+Failsafe stops (`contingency`): the stop of sample k after a coast T_c and full braking
+reaches p + v T_c + v|v|/(2 u_max) (plus at most u_max tau²/8 for the last, partial
+braking step, which the chord-gap inflation of the bounds absorbs), monotonically, so it is
+clear iff that extreme point satisfies the sample's stop bounds. The reach is convex in v,
+so it is bounded from inside by tangent cuts: for s_i in [0, v_max],
+
+    stop_lo + eps - s_i²/(2a) <= p_k + (T_c + s_i/a) v_k <= stop_hi - eps + s_i²/(2a)
+
+with eps = h²/(8a) for a cut spacing h, the largest gap between the parabola and its
+tangents. One row per cut and sample, two entries each: still a tiny LP, but the speed
+limit near a face is the true stopping distance, not the chord v (T_c + v_max/(2a)).
 """
 
 from __future__ import annotations
@@ -25,13 +37,35 @@ from functools import lru_cache
 import numpy as np
 
 _SLACK = 1e-6  # as milp.py: kept inside every bound so that re-simulation never crosses one
+_CUTS = 9  # tangent cuts of the stopping reach per sample (spacing v_max / 8)
+
+
+def stop_cuts(
+    coast_s: float, u_max: float, v_max: float, n_cuts: int = _CUTS,
+) -> tuple[tuple[float, ...], ...]:
+    """(v coefficient, offset) per tangent cut, and eps as the last row's offset.
+
+    Row i reads  lo - off_i + eps <= p + c_i v <= hi + off_i - eps  with c_i = T_c + s_i/a
+    and off_i = s_i²/(2a); a single cut at s = 0 when v_max is 0.
+    """
+    s = np.linspace(0.0, v_max, max(n_cuts, 2)) if v_max > 0 else np.zeros(1)
+    h = float(s[1] - s[0]) if len(s) > 1 else 0.0
+    eps = h * h / (8.0 * u_max)
+    rows = tuple((float(coast_s + si / u_max), float(si * si / (2.0 * u_max))) for si in s)
+    return (*rows, (0.0, eps))
 
 
 @lru_cache(maxsize=512)
-def _matrix(n: int, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """CSC arrays (start, index, value) of the 2(n+1) rows over 2(n+1) columns."""
+def _matrix(n: int, tau: float, coefs: tuple[float, ...] = ()) -> tuple[np.ndarray, ...]:
+    """CSC arrays (start, index, value) of the 2(n+1) rows (and the stop cuts) over 2(n+1)
+    columns; coefs: the v coefficients of the stop cuts, one block of n+1 rows each."""
     m = n + 1
     rows, cols, vals = [], [], []
+    for i, c in enumerate(coefs):  # rows 2m + i m + k: p_k + c v_k (samples 1..n+1)
+        for k in range(m):
+            rows += [2 * m + i * m + k, 2 * m + i * m + k]
+            cols += [k, m + k]
+            vals += [1.0, c]
     for k in range(m):  # row k: step k's position; row m + k: step k's velocity change
         rows += [k, k]
         cols += [k, m + k]
@@ -51,12 +85,14 @@ def _matrix(n: int, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def solve_axis(
     p0: float, v0: float, lo: np.ndarray, hi: np.ndarray, n: int, tau: float, u_max: float,
-    v_max: float, v_tol: float,
+    v_max: float, v_tol: float, stop: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> np.ndarray | None:
     """Inputs (n+1,) for one axis, or None when infeasible.
 
     lo, hi (n+2,): bounds on samples 0..n+1 (row 0, the start, is ignored); samples n and
-    n+1 must already carry the target's bounds.
+    n+1 must already carry the target's bounds. stop: (stop_lo, stop_hi, coast_s), the
+    bounds (n+2,) each sample's failsafe stop must keep (row 0 ignored; an infinite one
+    leaves that sample's stop free).
     """
     m = n + 1
     col_lo = np.empty(2 * m)
@@ -74,7 +110,15 @@ def solve_axis(
     row_lo[:m] = row_hi[:m] = 0.0
     row_lo[0] = row_hi[0] = p0 + 0.5 * tau * v0
     row_lo[m], row_hi[m] = v0 - du, v0 + du
-    x = _highs(_matrix(n, tau), 2 * m, row_lo, row_hi, col_lo, col_hi)
+    coefs: tuple[float, ...] = ()
+    if stop is not None:
+        cuts = stop_cuts(stop[2], u_max, v_max)
+        eps = cuts[-1][1] + _SLACK
+        coefs = tuple(c for c, _ in cuts[:-1])
+        s_lo, s_hi = np.asarray(stop[0], float)[1:], np.asarray(stop[1], float)[1:]
+        row_lo = np.concatenate([row_lo, *[s_lo - off + eps for _, off in cuts[:-1]]])
+        row_hi = np.concatenate([row_hi, *[s_hi + off - eps for _, off in cuts[:-1]]])
+    x = _highs(_matrix(n, tau, coefs), 2 * m, row_lo, row_hi, col_lo, col_hi)
     if x is None:
         return None
     v = np.concatenate([[v0], x[m:]])

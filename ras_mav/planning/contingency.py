@@ -43,3 +43,23 @@ def contingency_fraction(problem: Problem, plan: Plan, coast_s: float = 1.0) -> 
     """Fraction of plan states with a collision-free failsafe stop (1.0 = all)."""
     mask = contingency_mask(problem, plan, coast_s)
     return float(mask.mean()) if len(mask) else 1.0
+
+
+def rest_fraction(problem: Problem, plan: Plan, coast_s: float = 1.0) -> tuple[float, float, bool]:
+    """(fraction over all states, fraction over the states after the start, start's stop ok).
+
+    The start is given, not planned: a moving start may have no clear stop at all, so the
+    planners promise a clear stop for every later state and report the start separately.
+    """
+    mask = contingency_mask(problem, plan, coast_s)
+    rest = float(mask[1:].mean()) if len(mask) > 1 else 1.0
+    return float(mask.mean()) if len(mask) else 1.0, rest, bool(mask[0]) if len(mask) else True
+
+
+def note(fractions: tuple[float, float, bool]) -> str:
+    """One phrase for a plan's result message."""
+    frac, rest, start_ok = fractions
+    if start_ok:
+        return f"failsafe stops clear for {frac:.1%} of states"
+    return (f"failsafe stops clear for {rest:.1%} of the states after the start "
+            f"({frac:.1%} of all: the start's own stop is not clear)")

@@ -31,6 +31,7 @@ from ras_mav.plan import Plan
 
 _SIDES = 4  # left of x_lo, right of x_hi, below y_lo, above y_hi
 _SOLVER_SLACK = 1e-6  # field units kept inside every bound, above HiGHS's 1e-7 tolerance
+_MILP_CUTS = 3  # tangent cuts of a failsafe stop's reach per big-M row (fewer than the LPs')
 
 
 @dataclass
@@ -59,6 +60,7 @@ def solve_horizon(
     stop_anywhere: bool = False,
     step_s: np.ndarray | None = None,
     field_gap: bool = True,
+    stop_coast_s: float | None = None,
 ) -> MilpOutcome:
     """Is there a chord-safe plan that reaches Xt (holdably) at sample `n_steps`?
 
@@ -70,6 +72,8 @@ def solve_horizon(
     step_s (n_steps,): the duration of each step (a multi-rate model; default all tau); the
     last, braking step always lasts tau. field_gap: keep samples after the first that far
     (the chord gap) inside the field, so that no parabola bulges out of it.
+    stop_coast_s: also keep every sample's failsafe stop (that coast, then full braking)
+    clear, with the same binaries (`add_stop_rows`); the start's own stop is not constrained.
     """
     from scipy.optimize import Bounds, LinearConstraint, milp  # lazy: keeps imports cheap
     from scipy.sparse import coo_matrix
@@ -170,6 +174,9 @@ def solve_horizon(
                     continue
                 for kk in (k, k + 1):  # sign*p + M b <= level + M
                     add([(sv(kk, ip), sign), (bi, big_m)], -np.inf, level - e + big_m)
+    if stop_coast_s is not None:
+        add_stop_rows(add, problem, boxes, durations, mask, bin_index, step_gap, big_m,
+                      stop_coast_s, sv)
     a = coo_matrix((vals, (rows, cols)), shape=(len(c_lo), n_var)).tocsr()
     integrality = np.zeros(n_var)
     integrality[n_state + n_in:] = 1
@@ -190,6 +197,47 @@ def solve_horizon(
         u = res.x[n_state:n_state + n_in].reshape(nu, 2)
         return MilpOutcome("feasible", np.clip(u, -dyn.u_max, dyn.u_max), elapsed, n_bin)
     return MilpOutcome("timeout", None, elapsed, n_bin)
+
+
+def add_stop_rows(add, problem: Problem, boxes, durations, mask, bin_index, step_gap, big_m,
+                  coast_s: float, sv) -> None:
+    """Rows keeping each sample's failsafe stop clear, with the samples' own binaries.
+
+    The stop's far end per axis is bounded by `axis_lp.stop_cuts` (tangents of the convex
+    reach v T_c + v|v|/(2a)); the stop is monotone per axis, so it is clear iff that end
+    keeps the half-plane step k chose for both of its samples. Between samples of a long
+    step, each cut's p + c v is a parabola in t bulging by at most u_max T²/8, the step's
+    box inflation, so the fine states inside a coarse step are covered too; the last
+    (partial) braking step's overshoot, at most u_max tau²/8, is an extra allowance.
+    Sample 0 (the start, fixed) is left free: a moving start may have no clear stop.
+    """
+    from ras_mav.planning.axis_lp import stop_cuts  # the same cuts as the LPs
+
+    dyn, f = problem.dynamics, problem.field
+    cuts = stop_cuts(coast_s, dyn.u_max, dyn.v_max, _MILP_CUTS)
+    eps = cuts[-1][1] + dyn.u_max * dyn.tau_s**2 / 8.0 + _SOLVER_SLACK
+    ns, n = len(durations) + 1, len(durations) - 1
+    for k in range(1, ns):  # the field, with each sample's field gap (as its position's)
+        fg = float(max(step_gap[max(k - 1, 0)], step_gap[min(k, n)]))
+        for ip, (f_lo, f_hi) in ((0, (f.x_lo, f.x_hi)), (2, (f.y_lo, f.y_hi))):
+            for c, off in cuts[:-1]:
+                add([(sv(k, ip), 1.0), (sv(k, ip + 1), c)], f_lo + fg - off + eps,
+                    f_hi - fg + off - eps)
+    gaps = dyn.u_max * durations**2 / 8.0
+    for j, box in enumerate(boxes):
+        for k in range(n):
+            b = box.inflated(float(gaps[k]))
+            sides = ((0, 1.0, b.x_lo), (0, -1.0, -b.x_hi), (2, 1.0, b.y_lo), (2, -1.0, -b.y_hi))
+            for s, (ip, sign, level) in enumerate(sides):
+                bi = int(bin_index[k, j, s])
+                if bi < 0 or not mask[k, j, s]:
+                    continue
+                for kk in (k, k + 1):
+                    if kk == 0:
+                        continue
+                    for c, off in cuts[:-1]:  # sign (p + c v) <= level + off - eps
+                        add([(sv(kk, ip), sign), (sv(kk, ip + 1), sign * c), (bi, big_m)],
+                            -np.inf, level + off - eps + big_m)
 
 
 def axis_lower_bound(problem: Problem, x0: np.ndarray | None = None) -> int:

@@ -14,8 +14,11 @@
 Around them: the start is classified first (`feasibility.classify`, infeasible with its
 reason), the clearance margin is a preference (the largest of a ladder of margins that
 works is used and reported), a moving start that the direct search cannot solve is saved
-by its escape stop and planned from rest, and `contingency` lowers the cruise speed until
-every state's failsafe stop is clear (`contingency.contingency_fraction`).
+by its escape stop and planned from rest, and `contingency` adds rows that keep every
+sample's failsafe stop clear (`milp.add_stop_rows`, exact linear bounds on the stop's
+reach with the samples' own binaries); only where that finds no plan (a moving start that
+no later state can stop from in time) is the cruise speed lowered, keeping the plan with
+the most clear stops (`contingency.rest_fraction`).
 """
 
 from __future__ import annotations
@@ -27,8 +30,8 @@ import numpy as np
 
 from ras_mav.model import DoubleIntegrator, Problem
 from ras_mav.plan import Plan
+from ras_mav.planning import contingency
 from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
-from ras_mav.planning.contingency import contingency_fraction
 from ras_mav.planning.feasibility import classify
 from ras_mav.planning.milp import (
     axis_lower_bound,
@@ -83,44 +86,65 @@ def solve(
         stats["planning_time_s"] = time.perf_counter() - t0
         return PlanResult(PlanStatus.INFEASIBLE, None, None, stats, feas.reason)
     preferred = problem.margin if params.margin is None else params.margin
-    speeds = _CONTINGENCY_SPEEDS if params.contingency else (1.0,)
-    best: tuple[Plan, float, float, float] | None = None  # plan, margin, speed, fraction
-    for fraction_v in speeds:
-        for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
-            if stop.expired(0):
+    best: tuple[Plan, float, float, tuple | None] | None = None  # plan, margin, speed, fractions
+    if params.contingency:  # the stop rows first: clear stops by construction, full speed
+        best = _over_margins(problem, params, 1.0, feas.escape, stop, preferred, True)
+    if best is None or (params.contingency and best[3][1] < 1.0):
+        # no contingency, or the stop rows found nothing complete (a moving start that
+        # cannot be given clear stops at once): the cruise-speed ladder, best fraction kept
+        speeds = _CONTINGENCY_SPEEDS if params.contingency else (1.0,)
+        for fraction_v in speeds:
+            cand = _over_margins(problem, params, fraction_v, feas.escape, stop, preferred,
+                                 False)
+            if cand is not None and (best is None or not params.contingency
+                                     or cand[3][1] > best[3][1]):
+                best = cand
+            if best is not None and (not params.contingency or best[3][1] >= 1.0):
                 break
-            plan = _plan(problem.with_margin(m), params, fraction_v, feas.escape, stop)
-            if plan is None:
-                continue
-            frac = (contingency_fraction(problem, plan, params.coast_s)
-                    if params.contingency else None)
-            if best is None or (frac is not None and frac > best[3]):
-                best = (plan, m, fraction_v, frac)
-            break
-        if best is not None and (not params.contingency or best[3] >= 1.0):
-            break
     elapsed = time.perf_counter() - t0
     stats["planning_time_s"] = elapsed
     if best is None:
         return PlanResult(PlanStatus.TIMEOUT, None, None, stats,
                           "no plan found within the step and time limits")
-    plan, m, fraction_v, frac = best
-    stats.update(margin_used=m, margin_preferred=preferred, contingency_fraction=frac,
+    plan, m, fraction_v, fracs = best
+    stats.update(margin_used=m, margin_preferred=preferred,
+                 contingency_fraction=fracs[0] if fracs else None,
+                 contingency_fraction_after_start=fracs[1] if fracs else None,
                  cruise_speed=fraction_v * problem.dynamics.v_max, n_steps=plan.n_steps)
     plan.stats = {**plan.stats, **stats}
     plan.params = asdict(params)
     notes = [f"margin {m:g}" + ("" if m == preferred else f" (preferred {preferred:g} "
                                                           "does not work)")]
     if params.contingency:
-        notes.append(f"contingency {frac:.0%} at cruise {fraction_v * problem.dynamics.v_max:g}")
+        notes.append(f"{contingency.note(fracs)} at cruise "
+                     f"{fraction_v * problem.dynamics.v_max:g}")
     return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,
                       "reached and holding; " + ", ".join(notes))
 
 
+def _over_margins(
+    problem: Problem, params: MultirateParams, fraction_v: float, escape: np.ndarray | None,
+    stop: StopCondition, preferred: float, stop_rows: bool,
+) -> tuple[Plan, float, float, tuple | None] | None:
+    """(plan, margin, speed, contingency fractions) at the largest margin that works."""
+    for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
+        if stop.expired(0):
+            break
+        plan = _plan(problem.with_margin(m), params, fraction_v, escape, stop, stop_rows)
+        if plan is not None:
+            fracs = (contingency.rest_fraction(problem, plan, params.coast_s)
+                     if params.contingency else None)
+            return plan, m, fraction_v, fracs
+    return None
+
+
 def _plan(
     problem: Problem, params: MultirateParams, fraction_v: float, escape: np.ndarray | None,
-    stop: StopCondition,
+    stop: StopCondition, stop_rows: bool = False,
 ) -> Plan | None:
+    """A verified-by-self plan at cruise fraction_v, or None; stop_rows: every sample after
+    the start (of the direct search, or of the tail after an escape) keeps a clear
+    failsafe stop by construction (`milp.add_stop_rows`)."""
     dyn = problem.dynamics
     if fraction_v < 1.0:
         slow = DoubleIntegrator(dyn.tau_s, dyn.u_max, dyn.v_max * fraction_v)
@@ -129,11 +153,12 @@ def _plan(
         problem_v = replace(problem, dynamics=slow)
     else:
         problem_v = problem
-    inputs = _direct(problem_v, params, stop)
+    coast = params.coast_s if stop_rows else None
+    inputs = _direct(problem_v, params, stop, coast)
     if inputs is None and escape is not None and len(escape):
         rest = dyn.rollout(problem.x0, escape)[-1]
         rest[[1, 3]] = 0.0
-        tail = _direct(problem_v.with_start(rest), params, stop)
+        tail = _direct(problem_v.with_start(rest), params, stop, coast)
         if tail is not None:
             inputs = np.vstack([escape, tail])
     if inputs is None:
@@ -142,7 +167,9 @@ def _plan(
     return plan if _self_check(problem, plan) else None
 
 
-def _direct(problem: Problem, params: MultirateParams, stop: StopCondition) -> np.ndarray | None:
+def _direct(
+    problem: Problem, params: MultirateParams, stop: StopCondition, coast: float | None = None,
+) -> np.ndarray | None:
     """Fine inputs (N+1, 2) reaching Xt at sample N and braking, or None."""
     dyn = problem.dynamics
     tau, c = dyn.tau_s, params.coarse_factor
@@ -157,17 +184,18 @@ def _direct(problem: Problem, params: MultirateParams, stop: StopCondition) -> n
     while head + c * n_c <= params.max_steps and not stop.expired(0):
         durations = np.array([tau] * head + [c * tau] * n_c)
         out = solve_horizon(problem, head + n_c, step_s=durations,
-                            time_limit_s=params.milp_time_limit_s)
+                            time_limit_s=params.milp_time_limit_s, stop_coast_s=coast)
         if out.status == "feasible":
             found = np.vstack([expand_inputs(out.inputs[:-1], durations, tau), out.inputs[-1:]])
             break
         n_c += 1
     if found is None:
         return None
-    return _compress(problem, found, lb, params)
+    return _compress(problem, found, lb, params, coast)
 
 
-def _compress(problem: Problem, inputs: np.ndarray, lb: int, params: MultirateParams):
+def _compress(problem: Problem, inputs: np.ndarray, lb: int, params: MultirateParams,
+              coast: float | None = None):
     """Bisect the horizon between lb and the best plan's, reusing its half-plane choices."""
     dyn = problem.dynamics
     best = inputs
@@ -175,7 +203,8 @@ def _compress(problem: Problem, inputs: np.ndarray, lb: int, params: MultiratePa
     while hi - lo > 1:
         mid = (lo + hi + 1) // 2 if hi - lo > 2 else hi - 1
         mask = _sides_mask(problem, dyn.rollout(problem.x0, best), hi, mid, params.window)
-        out = solve_horizon(problem, mid, allowed=mask, time_limit_s=params.compress_time_limit_s)
+        out = solve_horizon(problem, mid, allowed=mask, time_limit_s=params.compress_time_limit_s,
+                            stop_coast_s=coast)
         if out.status == "feasible":
             best, hi = out.inputs, mid
         else:

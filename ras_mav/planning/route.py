@@ -245,10 +245,8 @@ def axis_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
     if not geo.boxes or n == 0:
         return lo, hi
     b = geo.box_array  # (B, 4): x_lo, x_hi, y_lo, y_hi
-    sep = np.stack([b[:, 0] - pts[:, None, 0], pts[:, None, 0] - b[:, 1],
-                    b[:, 2] - pts[:, None, 1], pts[:, None, 1] - b[:, 3]], axis=2)  # (n+2, B, 4)
-    side = np.argmax(np.minimum(sep[:-1], sep[1:])[:n], axis=2)  # (n, B): both ends of a step
-    if np.any(np.take_along_axis(sep[0], side[0][:, None], axis=1) < 0):
+    side, sep0 = _sides(geo, pts, n)
+    if np.any(np.take_along_axis(sep0, side[0][:, None], axis=1) < 0):
         return None  # the start is on no side of some box
     inf = np.inf
     for s, (axis, upper) in enumerate(((0, True), (0, False), (1, True), (1, False))):
@@ -263,4 +261,41 @@ def axis_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
             both[:n] = step
             both[1:n + 1] = np.maximum(both[1:n + 1], step)
             lo[:, axis] = np.maximum(lo[:, axis], both)
+    return lo, hi
+
+
+def _sides(geo: Geometry, pts: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(side (n, B) per step and box, the start's separations (B, 4)) from route points."""
+    b = geo.box_array  # (B, 4): x_lo, x_hi, y_lo, y_hi
+    sep = np.stack([b[:, 0] - pts[:, None, 0], pts[:, None, 0] - b[:, 1],
+                    b[:, 2] - pts[:, None, 1], pts[:, None, 1] - b[:, 3]], axis=2)  # (n+2, B, 4)
+    return np.argmax(np.minimum(sep[:-1], sep[1:])[:n], axis=2), sep[0]
+
+
+def stop_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
+    """Per-axis bounds (lo, hi), each (n + 2, 2), on the failsafe stops of samples 0..n+1.
+
+    A stop from sample k is monotone per axis, so it is clear when its far end keeps one
+    side of every box: the side step k uses (its start is sample k; samples n and n+1, in
+    the target, take step n-1's). One side per box suffices, where the sample itself keeps
+    the sides of both its steps, so at a corner of the route the stop may leave along
+    either face. The field and the boxes carry the chord-gap inflation, which also covers
+    the last, partial braking step's overshoot (at most u_max tau²/8).
+    """
+    f = geo.field
+    pts = points.copy()
+    pts[0] = x0_xy
+    lo = np.tile([f.x_lo, f.y_lo], (n + 2, 1))
+    hi = np.tile([f.x_hi, f.y_hi], (n + 2, 1))
+    if not geo.boxes or n == 0:
+        return lo, hi
+    b = geo.box_array
+    side, _ = _sides(geo, pts, n)
+    rows = np.minimum(np.arange(n + 2), n - 1)  # the step whose side each sample's stop keeps
+    for s, (axis, upper) in enumerate(((0, True), (0, False), (1, True), (1, False))):
+        level = np.where(side[rows] == s, b[None, :, s], np.inf if upper else -np.inf)
+        if upper:
+            hi[:, axis] = np.minimum(hi[:, axis], level.min(axis=1))
+        else:
+            lo[:, axis] = np.maximum(lo[:, axis], level.max(axis=1))
     return lo, hi

@@ -19,8 +19,10 @@
 
 The clearance margin comes from the mission (`problem.margin`, its `[avoid] margin`) unless
 `margin` is set here; where it cannot be kept, the largest of a ladder of smaller margins
-that works is used and reported (`margin_used`). `contingency` delegates to `multirate`,
-which lowers the cruise speed until every state's failsafe stop is clear.
+that works is used and reported (`margin_used`). `contingency` adds per-axis bounds on
+every sample's failsafe stop to the same LPs (`route.stop_bounds`, `axis_lp.stop_cuts`:
+exact for the fixed sides, so every state after the start has a clear stop by
+construction), and the MILP fallback carries the same rows (`milp.add_stop_rows`).
 """
 
 from __future__ import annotations
@@ -33,16 +35,24 @@ import numpy as np
 
 from ras_mav.model import Problem
 from ras_mav.plan import Plan
-from ras_mav.planning import multirate
+from ras_mav.planning import contingency, multirate
 from ras_mav.planning.axis_lp import solve_axis
 from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
 from ras_mav.planning.feasibility import classify
 from ras_mav.planning.milp import finish_plan, free_time
 from ras_mav.planning.registry import PlannerSpec, register
-from ras_mav.planning.route import axis_bounds, geometry, profile_time, route, timed_points
+from ras_mav.planning.route import (
+    axis_bounds,
+    geometry,
+    profile_time,
+    route,
+    stop_bounds,
+    timed_points,
+)
 
 NAME = "route-lp"
 _MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin
+_CONTINGENCY_UP = 6  # extra upward horizons with contingency (strides reach ~ +60 steps)
 
 
 @dataclass(frozen=True)
@@ -79,14 +89,14 @@ def solve(
     if reason:
         return PlanResult(PlanStatus.INVALID_START, None, message=reason)
     preferred = problem.margin if params.margin is None else params.margin
-    if params.contingency:
-        return _delegate(problem, params, preferred, rng, stop, t0)
     feas = classify(problem, params.milp_time_limit_s)
     stats: dict = {"feasibility": feas.test, "feasibility_reason": feas.reason}
     if feas.status == "infeasible":
         stats["planning_time_s"] = time.perf_counter() - t0
         return PlanResult(PlanStatus.INFEASIBLE, None, None, stats, feas.reason)
-    mr = multirate.MultirateParams(milp_time_limit_s=params.milp_time_limit_s)
+    mr = multirate.MultirateParams(milp_time_limit_s=params.milp_time_limit_s,
+                                   contingency=params.contingency, coast_s=params.coast_s)
+    coast = params.coast_s if params.contingency else None
     plan, used, how, lps = None, 0.0, "", 0
     for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
         if stop.expired(0):
@@ -94,28 +104,45 @@ def solve(
         pm = problem.with_margin(m)
         if m > 0 and not pm.state_valid(pm.x0):
             continue  # the start itself is closer than m to a box: no plan keeps m
-        plan, how, n_lp = lp_plan(pm, params, feas.escape)
+        plan, how, n_lp = lp_plan(pm, params, feas.escape, coast)
         lps += n_lp
         if plan is None and params.fallback:
-            plan, how = multirate._plan(pm, mr, 1.0, feas.escape, stop), "milp"
+            plan = multirate._plan(pm, mr, 1.0, feas.escape, stop, params.contingency)
+            how = "milp"
         if plan is not None:
             used = m
             break
+    fracs = None
+    if params.contingency and plan is not None:
+        fracs = contingency.rest_fraction(problem, plan, params.coast_s)
+    if params.contingency and (plan is None or fracs[1] < 1.0):
+        # the stop bounds found nothing complete (a moving start, through its escape):
+        # multirate's cruise-speed ladder, and the plan with more clear stops is kept
+        res = _delegate(problem, params, preferred, rng, stop)
+        frac_mr = res.stats.get("contingency_fraction_after_start")
+        if res.plan is not None and (plan is None or (frac_mr or 0.0) > fracs[1]):
+            res.stats["planning_time_s"] = time.perf_counter() - t0
+            res.stats["lp_solves"] = lps
+            return res
     stats.update(planning_time_s=time.perf_counter() - t0, lp_solves=lps)
     if plan is None:
         return PlanResult(PlanStatus.TIMEOUT, None, None, stats,
                           "no plan found within the step and time limits")
     stats.update(margin_used=used, margin_preferred=preferred, method=how,
-                 n_steps=plan.n_steps, contingency_fraction=None)
+                 n_steps=plan.n_steps, contingency_fraction=fracs[0] if fracs else None,
+                 contingency_fraction_after_start=fracs[1] if fracs else None)
     plan.planner, plan.params = NAME, asdict(params)
     plan.stats = {**plan.stats, **stats}
     note = f"margin {used:g}" + ("" if used == preferred else
                                  f" (preferred {preferred:g} does not work)")
+    if fracs is not None:
+        note += ", " + contingency.note(fracs)
     return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,
                       f"reached and holding ({how}); {note}")
 
 
-def _delegate(problem, params, preferred, rng, stop, t0) -> PlanResult:
+def _delegate(problem, params, preferred, rng, stop) -> PlanResult:
+    """multirate with contingency (its stop rows, then its cruise-speed ladder)."""
     mr = multirate.MultirateParams(margin=preferred, contingency=True, coast_s=params.coast_s,
                                    milp_time_limit_s=params.milp_time_limit_s)
     res = multirate.solve(problem, mr, rng, stop)
@@ -123,20 +150,23 @@ def _delegate(problem, params, preferred, rng, stop, t0) -> PlanResult:
         res.plan.planner = NAME
         res.plan.params = asdict(params)
         res.plan.stats["method"] = "milp (contingency)"
-    res.stats["planning_time_s"] = time.perf_counter() - t0
     return res
 
 
 def lp_plan(
     problem: Problem, params: RouteLpParams, escape: np.ndarray | None = None,
+    coast_s: float | None = None,
 ) -> tuple[Plan | None, str, int]:
-    """(plan, "lp" or "lp+escape", LP solves): the LP path alone, no MILP."""
-    inputs, n_lp = lp_inputs(problem, problem.x0, params)
+    """(plan, "lp" or "lp+escape", LP solves): the LP path alone, no MILP.
+
+    coast_s: also give every sample after the first a clear failsafe stop (that coast, then
+    full braking); the escape stop of a moving start, if used, is not constrained."""
+    inputs, n_lp = lp_inputs(problem, problem.x0, params, coast_s)
     how = "lp"
     if inputs is None and escape is not None and len(escape):
         rest = problem.dynamics.rollout(problem.x0, escape)[-1]
         rest[[1, 3]] = 0.0
-        tail, more = lp_inputs(problem, rest, params)
+        tail, more = lp_inputs(problem, rest, params, coast_s)
         n_lp += more
         if tail is not None:
             inputs, how = np.vstack([escape, tail]), "lp+escape"
@@ -147,9 +177,14 @@ def lp_plan(
 
 
 def lp_inputs(
-    problem: Problem, x0: np.ndarray, params: RouteLpParams,
+    problem: Problem, x0: np.ndarray, params: RouteLpParams, coast_s: float | None = None,
 ) -> tuple[np.ndarray | None, int]:
-    """(inputs (N+1, 2) reaching the target at N and braking to rest, or None; LP count)."""
+    """(inputs (N+1, 2) reaching the target at N and braking to rest, or None; LP count).
+
+    coast_s: the failsafe coast when every sample after x0 must keep a clear stop
+    (`route.stop_bounds`, `axis_lp.stop_cuts`); the search then climbs further, since
+    the route's full-speed timing underestimates the slower plan.
+    """
     dyn, tb = problem.dynamics, problem.target.box
     geo = geometry(problem, params.use_cache)
     path = route(geo, x0[[0, 2]])
@@ -180,19 +215,22 @@ def lp_inputs(
         hi[n:, 0] = np.minimum(hi[n:, 0], tb.x_hi)
         lo[n:, 1] = np.maximum(lo[n:, 1], tb.y_lo)
         hi[n:, 1] = np.minimum(hi[n:, 1], tb.y_hi)
+        stops = None if coast_s is None else stop_bounds(geo, pts, x0[[0, 2]], n)
         out = np.empty((n + 1, 2))
         for axis in order:
             ip, iv = 2 * axis, 2 * axis + 1
             count += 1
+            stop = None if stops is None else (stops[0][:, axis], stops[1][:, axis], coast_s)
             u = solve_axis(float(x0[ip]), float(x0[iv]), lo[:, axis], hi[:, axis], n,
-                           dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol)
+                           dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol, stop)
             if u is None:
                 return None
             out[:, axis] = u
         return out
 
     best, n, bad = None, n0, n0 - 1
-    for i in range(params.max_up + 1):  # upward, in growing strides: 1, 1, 2, 3, 4, ...
+    max_up = params.max_up if coast_s is None else params.max_up + _CONTINGENCY_UP
+    for i in range(max_up + 1):  # upward, in growing strides: 1, 1, 2, 3, 4, ...
         best = attempt(n)
         if best is not None:
             break
