@@ -24,8 +24,6 @@ from ras_mav.link.signing import enable_signing
 from ras_mav.record.reader import open_flight
 from sim.testing import free_udp_port
 
-FRAME = "\n[frame]\nm_per_unit = 1.0\norigin_ned_m = [0.0, 0.0]\nalt_m = 2.0\n"
-
 
 def _key_file(path, key: bytes):
     path.write_text(key.hex())
@@ -53,8 +51,7 @@ def _hostile_frames(rng: np.random.Generator) -> list[bytes]:
 def test_signed_flight_rejects_unsigned_wrong_key_and_replayed_frames(tmp_path):
     key = bytes(range(7, 39))
     key_file = _key_file(tmp_path / "key.hex", key)
-    mission = tmp_path / "paper-framed.toml"
-    mission.write_text((MISSIONS / "paper.toml").read_text() + FRAME)
+    mission = MISSIONS / "paper-framed.toml"
     gcs = free_udp_port()
     sitl = subprocess.Popen(
         [sys.executable, "-m", "sim", "--signing-key-file", str(key_file), "--listen", "0",

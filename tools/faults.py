@@ -41,8 +41,6 @@ from ras_mav.record.reader import open_flight  # noqa: E402
 from ras_mav.relay import Faults, Relay  # noqa: E402
 from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port  # noqa: E402
 
-FRAME = "\n[frame]\nm_per_unit = 1.0\norigin_ned_m = [0.0, 0.0]\nalt_m = 2.0\n"
-
 
 @dataclass
 class Case:
@@ -99,9 +97,9 @@ def cases(quick: bool) -> list[Case]:
         Case("ground SIGKILL", kill="ground", expect_failsafe=True),
         Case("SITL restart", kill="sitl"),
         Case("outage 2 s, contingency plan", outage_s=2.0, expect_failsafe=True,
-             planner="multirate", contingency=True),
+             planner="route-lp", contingency=True),
         Case("ground SIGKILL, contingency plan", kill="ground", expect_failsafe=True,
-             planner="multirate", contingency=True),
+             planner="route-lp", contingency=True),
     ]
 
 
@@ -109,7 +107,7 @@ def sweep_cases(n: int) -> list[Case]:
     """A permanent outage at n times along the flight, for the default plan and for a
     plan with contingency stops: where can the failsafe's 1 s coast end in a box?"""
     out = []
-    for planner, cont in ((None, False), ("multirate", True)):
+    for planner, cont in ((None, False), ("route-lp", True)):
         label = "contingency plan" if cont else "default plan"
         for i in range(n):
             t = 1.0 + i * 7.0 / max(1, n - 1)
@@ -146,8 +144,10 @@ def run_case(case: Case, mission_path: Path, speed: float, seed: int, work: Path
         if case.contingency:
             text += f"\n[planner.{case.planner}]\ncontingency = true\n"
     mission_file = work / "mission.toml"
-    mission_file.write_text(text + FRAME)
+    mission_file.write_text(text)
     mission = load_mission(mission_file)
+    if not mission.frame.explicit:
+        raise SystemExit(f"{mission_path}: fly --connect needs an explicit [frame]")
     ne = mission.frame.to_ned(mission.problem.x0[[0, 2]])[:2]
     gcs = free_udp_port()
     relay = Relay(("127.0.0.1", gcs), _scaled(case.up, speed), _scaled(case.down, speed),
@@ -271,7 +271,7 @@ def markdown(rows: list[Outcome]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--mission", default=str(ROOT / "missions" / "paper.toml"))
+    ap.add_argument("--mission", default=str(ROOT / "missions" / "paper-framed.toml"))
     ap.add_argument("--speed", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="a short seeded subset")

@@ -42,15 +42,13 @@ from ras_mav.record.reader import open_flight  # noqa: E402
 from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port  # noqa: E402
 from sim.fuzz import KINDS, MALFORMED_KINDS, hostile_datagrams  # noqa: E402
 
-FRAME = "\n[frame]\nm_per_unit = 1.0\norigin_ned_m = [0.0, 0.0]\nalt_m = 2.0\n"
 _ACCEPTED = ("t", "steps", "rx_datagrams", "rx_frames", "commands", "setpoints")
 GROUND_MODES = ["mode TAKEOFF", "mode LOITER", "mode OFFBOARD", "mode LAND"]  # fly's own
 
 
 def fuzz_run(signed: bool, count: int, seed: int, speed: float, work: Path) -> dict:
     work.mkdir(parents=True, exist_ok=True)
-    mission_file = work / "mission.toml"
-    mission_file.write_text((ROOT / "missions" / "paper.toml").read_text() + FRAME)
+    mission_file = ROOT / "missions" / "paper-framed.toml"
     mission = load_mission(mission_file)
     ne = mission.frame.to_ned(mission.problem.x0[[0, 2]])[:2]
     gcs = free_udp_port()
