@@ -47,7 +47,7 @@ def logs(tmp_path_factory):
     mission_path = d / "paperm.toml"
     mission_path.write_text(text)
     clean = d / "clean.mcap"
-    r = run_cli("fly", str(mission_path), "--sitl", "--speed", "10", "--log", str(clean),
+    r = run_cli("fly", str(mission_path), "--sitl", "--speed", "5", "--log", str(clean),
                 timeout=90)
     assert r.returncode == 0, r.stdout + r.stderr
     mission = load_mission(mission_path)
