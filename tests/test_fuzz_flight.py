@@ -14,7 +14,8 @@ def test_fuzz_during_a_flight_changes_nothing(tmp_path):
     rows = {row["run"]: row for row in json.loads(r.stdout)}
     assert set(rows) == {"signed", "unsigned"}
     for row in rows.values():
-        assert row["fly_exit"] == 0 and row["flown_ok"], row
+        why = (row["run"], row["fly_said"], row.get("fly_stderr_tail"))
+        assert row["fly_exit"] == 0 and row["flown_ok"], why
         assert row["truth_min_clearance_m"] > 0 and row["armings"] == 1, row
         assert row["modes"][-2:] == ["mode OFFBOARD", "mode LAND"], row
         assert row["datagrams"] >= 3000 and row["to_ground"] > 1000, row

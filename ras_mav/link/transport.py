@@ -9,6 +9,7 @@ recorder) and to subscribers. Send times are taken right after the bytes leave.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable
@@ -67,6 +68,11 @@ class Link:
             enable_signing(self._mav, signing_key)
             self.signing_key_id = key_id(signing_key)
         self._send_lock = threading.Lock()
+        # mavutil's UDP server adds each new sender to a set in recv() and iterates that set
+        # in write(); without one lock around both, a datagram from a new address during a
+        # send raised "Set changed size during iteration" (seen under the fuzz campaign).
+        udp = isinstance(conn, mavutil.mavudp)
+        self._conn_lock: Any = threading.Lock() if udp else contextlib.nullcontext()
         self._subs_lock = threading.Lock()
         self._subs: list[Callable[[MavFrame], None]] = []
         self._stop = threading.Event()
@@ -79,7 +85,7 @@ class Link:
         self.read_error: str | None = None
         # UDP delivers whole datagrams: each is parsed on its own, so that a truncated
         # frame from anyone cannot swallow the start of the vehicle's next datagram.
-        self._datagrams = isinstance(conn, mavutil.mavudp)
+        self._datagrams = udp
         self._thread = threading.Thread(target=self._read_loop, name="ras-mav-link", daemon=True)
         self._thread.start()
 
@@ -94,7 +100,8 @@ class Link:
         with self._send_lock:
             buf = bytes(msg.pack(self._mav))
             self._mav.seq = (self._mav.seq + 1) % 256  # pack() does not advance it; send() does
-            self._conn.write(buf)
+            with self._conn_lock:
+                self._conn.write(buf)
             t = time.monotonic_ns()
             hdr = msg.get_header()
             frame = MavFrame(t, "tx", buf, hdr.srcSystem, hdr.srcComponent, hdr.seq,
@@ -107,7 +114,7 @@ class Link:
 
     def send_raw(self, buf: bytes) -> None:
         """Write bytes as they are (a replay of recorded frames); the tap is not called."""
-        with self._send_lock:
+        with self._send_lock, self._conn_lock:
             self._conn.write(bytes(buf))
             self.tx_count += 1
 
@@ -179,7 +186,11 @@ class Link:
         while not self._stop.is_set():
             try:
                 ready = conn.select(0.05) if getattr(conn, "fd", None) is not None else True
-                data = conn.recv() if ready else b""
+                if ready:
+                    with self._conn_lock:
+                        data = conn.recv()
+                else:
+                    data = b""
             except (OSError, ValueError) as exc:
                 if self._stop.is_set():
                     return
