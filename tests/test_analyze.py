@@ -43,9 +43,7 @@ def cli(capsys, *args: str) -> tuple[int, str, str]:
 @pytest.fixture(scope="session")
 def logs(tmp_path_factory):
     d = tmp_path_factory.mktemp("flights")
-    text = (ROOT / "missions" / "paper.toml").read_text().replace("margin = 0.0", "margin = 0.1")
-    mission_path = d / "paperm.toml"
-    mission_path.write_text(text)
+    mission_path = ROOT / "missions" / "paper.toml"  # plans with its own 0.1 margin
     clean = d / "clean.mcap"
     r = run_cli("fly", str(mission_path), "--sitl", "--speed", "5", "--log", str(clean),
                 timeout=90)

@@ -16,9 +16,7 @@ from tests.conftest import ROOT, run_cli
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     d = tmp_path_factory.mktemp("replay")
-    text = (ROOT / "missions" / "paper.toml").read_text().replace("margin = 0.0", "margin = 0.1")
-    mission = d / "paperm.toml"
-    mission.write_text(text)
+    mission = ROOT / "missions" / "paper.toml"  # plans with its own 0.1 margin
     log = d / "orig.mcap"
     r = run_cli("fly", str(mission), "--sitl", "--speed", "10", "--log", str(log), timeout=90)
     assert r.returncode == 0, r.stdout + r.stderr

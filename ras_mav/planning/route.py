@@ -230,6 +230,16 @@ def timed_points(path: np.ndarray, n: int, total_s: float, s0: float, a: float,
     return out
 
 
+def _field_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
+    """Route points with the true start, and (n + 2, 2) lo/hi bounds set to the field."""
+    f = geo.field
+    pts = points.copy()
+    pts[0] = x0_xy
+    lo = np.tile([f.x_lo, f.y_lo], (n + 2, 1))
+    hi = np.tile([f.x_hi, f.y_hi], (n + 2, 1))
+    return pts, lo, hi
+
+
 def axis_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
     """Per-axis sample bounds (lo, hi), each (n + 2, 2), from the side assignment.
 
@@ -237,11 +247,7 @@ def axis_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
     and k (steps 0..n-1 avoid the boxes; samples n and n+1 are the target's business).
     Returns None when the start satisfies no side of some box (too close to it).
     """
-    f = geo.field
-    pts = points.copy()
-    pts[0] = x0_xy
-    lo = np.tile([f.x_lo, f.y_lo], (n + 2, 1))
-    hi = np.tile([f.x_hi, f.y_hi], (n + 2, 1))
+    pts, lo, hi = _field_bounds(geo, points, x0_xy, n)
     if not geo.boxes or n == 0:
         return lo, hi
     b = geo.box_array  # (B, 4): x_lo, x_hi, y_lo, y_hi
@@ -282,11 +288,7 @@ def stop_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
     either face. The field and the boxes carry the chord-gap inflation, which also covers
     the last, partial braking step's overshoot (at most u_max tau²/8).
     """
-    f = geo.field
-    pts = points.copy()
-    pts[0] = x0_xy
-    lo = np.tile([f.x_lo, f.y_lo], (n + 2, 1))
-    hi = np.tile([f.x_hi, f.y_hi], (n + 2, 1))
+    pts, lo, hi = _field_bounds(geo, points, x0_xy, n)
     if not geo.boxes or n == 0:
         return lo, hi
     b = geo.box_array
