@@ -1,0 +1,183 @@
+"""The tracking-error tube of the closed loop in declared air, and what planning takes from it.
+
+Per horizontal axis (closed_loop.py), the error e = p - p_ref and the command's feedback
+part u_fb = a_sp - a_ref respond linearly to three inputs: the disturbance d = wind + gust,
+the position noise n and the plan's own acceleration a_ref (through the attitude and
+actuator lags and PX4's D term on the measured acceleration). Bounds, each per axis:
+
+- wind: a constant |d| <= |wind| (direction unknown, so the magnitude on every axis). Its
+  error is the peak of the step response (the wind switching on), times |wind|.
+- plan: any a_ref with |a_ref| <= u_plan. Worst case: the L1 norm of the a_ref -> e impulse
+  response times u_plan (bang-bang plans, which time-optimal plans are, come close to it).
+- gust: the Gauss-Markov process of sim/disturbances.py, sigma and tau; its stationary
+  error std is exact (Lyapunov equation of the loop augmented with the gust's filter).
+- noise: white, sigma_n per sample at `noise_rate_hz`: intensity sigma_n² / rate for the
+  loop's low-pass part, plus the held sample itself where it passes straight through.
+
+`Tube.stat_m` = wind + plan + k * sqrt(gust² + noise²) is the tube ras-mav plans with (k = 3):
+the clearance margin. `Tube.worst_m` is the guaranteed bound for bounded signals (L1 norms):
+any wind |d| <= |wind| (not only a constant one), any gust g' = (w - g)/tau_g with
+|w| <= k sigma (the Gauss-Markov gust's bandwidth, bounded), any noise |n| <= k sigma_n,
+any plan within u_plan; it is reported beside stat_m as the pessimistic end.
+
+The acceleration headroom uses k = 2 (K_SIGMA_HEADROOM): a time-optimal plan is at its
+bound nearly all the time, so k = 3 would leave moderate air almost nothing to plan with
+(5 % of u_max on the built-in SITL); a gust beyond 2 sigma saturates the command briefly,
+which the 3-sigma clearance tube and the in-flight replanning of issue 13 must absorb.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ras_mav.frames import FieldFrame
+from ras_mav.robust._norms import feedthrough, l1_and_step_peak, stationary_std
+from ras_mav.robust.air import Air
+from ras_mav.robust.closed_loop import Loop, StateSpace, closed_loop, simulate, with_gust_filter
+
+K_SIGMA = 3.0  # the clearance tube and the stay certificate
+K_SIGMA_HEADROOM = 2.0  # the acceleration budget (see headroom_for)
+
+
+@dataclass(frozen=True)
+class Tube:
+    """Tracking-error bounds of one axis, metres (see the module docstring)."""
+
+    wind_m: float
+    plan_m: float
+    gust_sigma_m: float
+    noise_sigma_m: float
+    stat_m: float
+    worst_m: float
+    k_sigma: float
+    u_plan_mps2: float
+
+
+@dataclass(frozen=True)
+class Headroom:
+    """u_plan = u_max - wind - k sigma_gust - feedback allowance, m/s², per axis."""
+
+    u_max_mps2: float
+    u_plan_mps2: float
+    wind_mps2: float
+    gust_mps2: float
+    feedback_mps2: float
+    k_sigma: float
+
+    @property
+    def fraction(self) -> float:
+        """u_plan / u_max (0 when the air leaves nothing to plan with)."""
+        return max(0.0, self.u_plan_mps2) / self.u_max_mps2
+
+    @property
+    def feasible(self) -> bool:
+        return self.u_plan_mps2 > 0.0
+
+    def describe(self) -> str:
+        if not self.feasible:
+            return (f"headroom: none: wind {self.wind_mps2:.2f} + gust {self.k_sigma:g}σ "
+                    f"{self.gust_mps2:.2f} + feedback {self.feedback_mps2:.2f} m/s² exceed "
+                    f"u_max {self.u_max_mps2:g} m/s²")
+        return (f"headroom: plan with u <= {self.u_plan_mps2:.2f} m/s² "
+                f"({100 * self.fraction:.0f} % of {self.u_max_mps2:g}) = {self.u_max_mps2:g}"
+                f" - wind {self.wind_mps2:.2f} - gust {self.k_sigma:g}σ {self.gust_mps2:.2f}"
+                f" - feedback {self.feedback_mps2:.2f}")
+
+
+@dataclass(frozen=True)
+class Margin:
+    """The clearance margin to plan with: the tube's stat_m, in metres and field units."""
+
+    margin_m: float
+    margin_field: float
+    tube: Tube
+    air: Air
+
+    def describe(self) -> str:
+        t = self.tube
+        ks = t.k_sigma * math.hypot(t.gust_sigma_m, t.noise_sigma_m)
+        return (f"margin: {self.margin_field:.3f} field units ({self.margin_m:.3f} m) for "
+                f"{self.air.level or 'declared'} air = wind {t.wind_m:.3f} + plan "
+                f"{t.plan_m:.3f} + {t.k_sigma:g}σ {ks:.3f} m (worst case {t.worst_m:.3f} m)")
+
+
+@lru_cache(maxsize=64)
+def _analysed(loop: Loop, gust_tau_s: float) -> tuple[StateSpace, np.ndarray, np.ndarray]:
+    """The loop's model (with the gust filter as input "w_gust_mps2") and its L1 norms
+    and step peaks (cached: Loop is a frozen value)."""
+    ss = with_gust_filter(closed_loop(loop), gust_tau_s)
+    l1, peak = l1_and_step_peak(ss)
+    return ss, l1, peak
+
+
+def _noise_std(ss: StateSpace, output: str, air: Air, rate_hz: float) -> float:
+    s = air.noise_pos_m
+    if s <= 0:
+        return 0.0
+    low = stationary_std(ss, output, "n_m", s * s / rate_hz)
+    return math.hypot(low, feedthrough(ss, output, "n_m") * s)
+
+
+def _gust_std(ss: StateSpace, output: str, air: Air) -> float:
+    if air.gust_mps2 <= 0:
+        return 0.0
+    return stationary_std(ss, output, "d_mps2", air.gust_mps2**2, shaping_tau_s=air.gust_tau_s)
+
+
+def headroom_for(air: Air, loop: Loop, u_max_mps2: float = 1.0,
+                 k_sigma: float = K_SIGMA_HEADROOM) -> Headroom:
+    """The acceleration the plan may use so that plan + feedback stays within u_max.
+
+    The command is a_ref + u_fb; |u_fb| <= peak(d -> u_fb) |wind| + k std(u_fb | gust,
+    noise) + L1(a_ref -> u_fb) u_plan. Solving |a_ref| + |u_fb| <= u_max for u_plan gives
+    u_plan; the feedback allowance is what the bound needs beyond the bare wind and gust.
+    """
+    ss, l1, peaks = _analysed(loop, air.gust_tau_s)
+    wind, gust = air.wind_mps2, k_sigma * air.gust_mps2
+    i_d, i_a = ss.inputs.index("d_mps2"), ss.inputs.index("a_ref_mps2")
+    o_u = ss.outputs.index("u_fb_mps2")
+    peak, l1_ar = float(peaks[o_u, i_d]), float(l1[o_u, i_a])
+    sigma_u = math.hypot(_gust_std(ss, "u_fb_mps2", air),
+                         _noise_std(ss, "u_fb_mps2", air, loop.noise_rate_hz))
+    u_plan = (u_max_mps2 - peak * wind - k_sigma * sigma_u) / (1.0 + l1_ar)
+    return Headroom(u_max_mps2, u_plan, wind, gust, u_max_mps2 - u_plan - wind - gust, k_sigma)
+
+
+def tube_for(air: Air, loop: Loop, u_plan_mps2: float, k_sigma: float = K_SIGMA) -> Tube:
+    """The tracking-error tube (metres, per axis) for plans using |a_ref| <= u_plan."""
+    ss, l1_all, peaks = _analysed(loop, air.gust_tau_s)
+    i_d, i_n, i_a, i_g = (ss.inputs.index(k)
+                          for k in ("d_mps2", "n_m", "a_ref_mps2", "w_gust_mps2"))
+    o_e = ss.outputs.index("e_m")
+    l1 = [float(v) for v in l1_all[o_e]]
+    wind = float(peaks[o_e, i_d]) * air.wind_mps2
+    plan = l1[i_a] * max(0.0, u_plan_mps2)
+    gust_s = _gust_std(ss, "e_m", air)
+    noise_s = _noise_std(ss, "e_m", air, loop.noise_rate_hz)
+    stat = wind + plan + k_sigma * math.hypot(gust_s, noise_s)
+    worst = (l1[i_d] * air.wind_mps2 + l1[i_g] * k_sigma * air.gust_mps2
+             + l1[i_n] * k_sigma * air.noise_pos_m + plan)
+    return Tube(wind, plan, gust_s, noise_s, stat, worst, k_sigma, u_plan_mps2)
+
+
+def margin_for(air: Air, loop: Loop, frame: FieldFrame, u_max_mps2: float = 1.0,
+               k_sigma: float = K_SIGMA, k_sigma_headroom: float = K_SIGMA_HEADROOM) -> Margin:
+    """The clearance margin for `air`: the tube of plans that use the headroom_for() budget."""
+    head = headroom_for(air, loop, u_max_mps2, k_sigma_headroom)
+    tube = tube_for(air, loop, head.u_plan_mps2, k_sigma)
+    return Margin(tube.stat_m, tube.stat_m / frame.m_per_unit, tube, air)
+
+
+def plan_error_m(loop: Loop, a_ref_mps2: np.ndarray, dt_s: float) -> float:
+    """The largest tracking error (m) one axis of a given plan causes by its acceleration
+    profile alone (a_ref (K,), held over dt_s steps; the plan term of the tube for that
+    plan exactly, where tube_for bounds it over every plan within u_plan)."""
+    ss = closed_loop(loop).sub("a_ref_mps2", "e_m")
+    a = np.asarray(a_ref_mps2, float).reshape(-1, 1)
+    tail = np.zeros((int(np.ceil(10.0 / dt_s)), 1))  # and the settling after it
+    xs = simulate(ss, np.zeros(ss.A.shape[0]), np.vstack([a, tail]), dt_s)
+    return float(np.abs(xs @ ss.C[0]).max())
