@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import expm
 
 from ras_mav.robust.air import Air
 
@@ -213,16 +214,19 @@ def with_gust_filter(ss: StateSpace, tau_s: float) -> StateSpace:
     return StateSpace(A, B, C, D, (*ss.states, "g"), (*ss.inputs, "w_gust_mps2"), ss.outputs)
 
 
-def simulate(ss: StateSpace, x0: np.ndarray, w: np.ndarray, dt_s: float) -> np.ndarray:
-    """States (K+1, nx) under inputs w (K, nw) held constant over each dt_s step (exact ZOH)."""
-    from scipy.linalg import expm
-
+def zoh(ss: StateSpace, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd): the exact discretisation for inputs held over dt_s."""
     nx, nw = ss.B.shape
     M = np.zeros((nx + nw, nx + nw))
     M[:nx, :nx], M[:nx, nx:] = ss.A, ss.B
     E = expm(M * dt_s)
-    Ad, Bd = E[:nx, :nx], E[:nx, nx:]
-    xs = np.empty((len(w) + 1, nx))
+    return E[:nx, :nx], E[:nx, nx:]
+
+
+def simulate(ss: StateSpace, x0: np.ndarray, w: np.ndarray, dt_s: float) -> np.ndarray:
+    """States (K+1, nx) under inputs w (K, nw) held constant over each dt_s step (exact ZOH)."""
+    Ad, Bd = zoh(ss, dt_s)
+    xs = np.empty((len(w) + 1, ss.A.shape[0]))
     xs[0] = x0
     for k in range(len(w)):
         xs[k + 1] = Ad @ xs[k] + Bd @ w[k]
