@@ -1,12 +1,16 @@
 """The tube's norms on systems with known answers, checked against seeded simulation, and
 the margin/headroom rules built on them."""
 
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ras_mav.frames import FieldFrame
+from ras_mav.mission import load_mission
+from ras_mav.planning import solve_mission
 from ras_mav.robust import (
     AIR_LEVELS,
     PX4_DEFAULT,
@@ -116,3 +120,31 @@ def test_a_plan_stays_inside_its_l1_bound(autopilot):
     err = plan_error_m(loop, a, 0.1)
     assert 0.0 < err <= tube_for(air, loop, u).plan_m
     assert plan_error_m(Loop(SITL_IDEAL), a, 0.1) == pytest.approx(0.0, abs=1e-12)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _air_sim():
+    """tools/air_sim.py: the SITL's own (nonlinear, clipped) models flying a plan."""
+    path = ROOT / "tools" / "air_sim.py"
+    spec = importlib.util.spec_from_file_location("air_sim", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_headroom_keeps_the_sitl_inside_the_tube_and_today_does_not():
+    """Seeded flight of the paper plan in moderate air on sim/'s models: at the headroom
+    budget the error stays inside the margin; at today's 0.8 of u_max the command
+    saturates and the error leaves even the tube computed for that budget."""
+    air_sim = _air_sim()
+    mission = load_mission(ROOT / "missions" / "paper.toml")
+    inputs = np.asarray(solve_mission(mission).plan.inputs, float)
+    air = AIR_LEVELS["moderate"]
+    loop = loop_for(air)
+    head = headroom_for(air, loop)
+    err, _ = air_sim.fly(mission, inputs, air, head.u_plan_mps2, seed=0)
+    assert err <= margin_for(air, loop, FieldFrame()).margin_m
+    err_today, _ = air_sim.fly(mission, inputs, air, 0.8, seed=0)
+    assert err_today > tube_for(air, loop, 0.8).stat_m > err
