@@ -17,13 +17,29 @@ from ras_mav.robust.closed_loop import (
     closed_loop,
     loop_for,
 )
-from ras_mav.robust.stay_certificate import StayCertificate, certify_stay, settle_margin_default
-from ras_mav.robust.tube import Headroom, Margin, Tube, headroom_for, margin_for, tube_for
+from ras_mav.robust.stay_certificate import (
+    StayCertificate,
+    certify_stay,
+    room_in_box,
+    settle_margin_default,
+)
+from ras_mav.robust.tube import (
+    K_SIGMA,
+    K_SIGMA_HEADROOM,
+    Headroom,
+    Margin,
+    Tube,
+    headroom_for,
+    margin_for,
+    plan_error_m,
+    tube_for,
+)
 
 __all__ = [
-    "AIR_LEVELS", "DEFAULT_AIR_LEVEL", "GROUND_CORRECTION", "NO_GROUND_CORRECTION",
+    "AIR_LEVELS", "DEFAULT_AIR_LEVEL", "GROUND_CORRECTION", "K_SIGMA", "K_SIGMA_HEADROOM",
+    "NO_GROUND_CORRECTION",
     "PX4_DEFAULT", "SITL_IDEAL", "Air", "AutopilotGains", "GroundCorrection", "Headroom", "Loop",
     "Margin", "StateSpace", "StayCertificate", "Tube", "air_level", "certify_stay",
-    "closed_loop", "headroom_for", "loop_for", "margin_for", "parse_air",
-    "settle_margin_default", "tube_for",
+    "closed_loop", "headroom_for", "loop_for", "margin_for", "parse_air", "plan_error_m",
+    "room_in_box", "settle_margin_default", "tube_for",
 ]

@@ -1,26 +1,30 @@
 """A Lyapunov certificate for the stay (the seed paper's future work: station keeping).
 
 In the target the setpoint is a fixed settle point (a_ref = 0) and the closed loop of one
-axis (closed_loop.py) is x' = A x + E w with w = (d, n): the disturbance acceleration
-|d| <= |wind| + k sigma_gust and the position noise as a bounded measurement perturbation
-|n| <= k sigma_n. With Ē = E diag(d̄, n̄) and m the number of non-zero channels, let X > 0
-solve the (shifted) Lyapunov equation
+axis (closed_loop.py, with the gust filter g' = (w_g - g)/tau_g) is
+
+    x' = A x + B_d wind + E w,   w = (n, w_g),  |n| <= k sigma_n,  |w_g| <= k sigma_g:
+
+the noise as a bounded measurement perturbation and the gust as a bounded signal of the
+gust's bandwidth (|g| <= k sigma_g too). The constant wind only moves the equilibrium,
+x_eq = -A⁻¹ B_d wind; the certificate is about x~ = x - x_eq. With Ē = E diag(bounds) and
+m the number of non-zero channels, let X > 0 solve the shifted Lyapunov equation
 
     (A + α/2 I) X + X (A + α/2 I)' + (m/α) Ē Ē' = 0,    0 < α < 2 min(-Re λ(A)),
 
-and P = X⁻¹, V(x) = x' P x. Then A'P + PA = -αP - (m/α) PĒĒ'P, and for any |w̃_i| <= 1
-(w = diag(d̄, n̄) w̃, so |w̃|² <= m):
+and P = X⁻¹, V = x~' P x~. Then A'P + PA = -αP - (m/α) PĒĒ'P, and for any |w~_i| <= 1
+(w = diag(bounds) w~, so |w~|² <= m):
 
-    dV/dt = -αV - (m/α)|Ē'Px|² + 2 x'PĒ w̃ <= -αV + α,
+    dV/dt = -αV - (m/α)|Ē'P x~|² + 2 x~'PĒ w~ <= -α(V - 1),
 
-by 2ab <= (m/α) a² + (α/m) b². So V(t) - 1 <= (V(0) - 1) e^{-αt}: the ellipsoid {V <= 1}
-is invariant (dV/dt <= -α(V - 1) <= 0 on and outside its boundary) and attracts every state
-outside it. Its projection on any output c x + D w is at most sqrt(c X c') + Σ|D_i| w̄_i; on
-the position error that is sqrt(X_ee): the certified half-width around the settle point.
-α is chosen to minimise it. The model is linear, so the certificate also checks that
-nothing saturates inside the set (command within u_max, ground correction and its
-integral within their clip): then the linear model is the vehicle's exact law there.
-"""
+by 2ab <= (m/α) a² + (α/m) b². So V(t) - 1 <= (V(0) - 1) e^{-αt}: {V <= 1} is invariant,
+every level {V <= 1 + ε} has dV/dt <= -αε < 0 on its boundary, and states outside are
+attracted. The projection on any output c x + D w is at most its value at x_eq plus
+sqrt(c X c') + Σ|D_i| bound_i; on the position error that is the certified half-width
+around the settle point. α is chosen to minimise it. The model is linear, so the
+certificate also checks that nothing saturates inside the set (command within u_max,
+ground correction and its integral within their clip): then the linear model is the
+vehicle's exact law there. docs/robust-flight.md has the derivation and the numbers."""
 
 from __future__ import annotations
 
