@@ -5,11 +5,12 @@
 The vehicle is sim/vehicle.py's double integrator under sim/tracking.py's inner loop (with
 its acceleration clip), sim/disturbances.py's wind, gust, noise and lag, and ras-mav's
 ground PI (executive.py's gains, time-tracking here: the executive's path-following
-differs only along the track). The mission's plan is time-stretched so that its
-acceleration stays within a budget: the headroom_for() budget, and today's 0.8 of u_max.
-The wind's direction is drawn per seed. Prints, per air level and budget, the largest
-per-axis tracking error (median and max over seeds) beside the tube's margin, and the
-largest drift from the end point during a 5 s stay beside the certified half-width.
+differs only along the track), after holding the start for 6 s without it (the goto).
+The mission's plan is time-stretched so that its acceleration stays within a budget: the
+headroom_for() budget, and today's 0.8 of u_max. The wind's direction is drawn per seed.
+Prints, per air level and budget, the largest per-axis tracking error (median and max over
+seeds) beside the tube for that budget, and the largest drift from the end point during a
+5 s stay beside the certified half-width.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from sim.tracking import Setpoint, track
 from sim.vehicle import Limits, VehicleModel
 
 DT_S = 0.004
+SETTLE_S = 6.0  # holding the start before the stream, without the ground correction (goto)
 STAY_S = 5.0
 TODAY_FRACTION = 0.8
 
@@ -60,8 +62,12 @@ def fly(mission: Mission, inputs: np.ndarray, air: Air, u_budget: float, seed: i
     veh.vel_ned_mps[:2] = v_ref[0]
     loop = loop_for(air)
     g, meas_every = loop.ground, max(1, int(round(1.0 / (loop.noise_rate_hz * DT_S))))
-    z, meas = np.zeros(2), veh.pos_ned_m[:2].copy()
-    on, errs = np.ones(3, bool), np.empty((len(a_ref), 2))
+    on = np.ones(3, bool)
+    hold = Setpoint(np.r_[p_ref[0], -2.0], np.r_[v_ref[0], 0.0], np.zeros(3), on, on, on)
+    for _ in range(int(SETTLE_S / DT_S) if not np.any(v_ref[0]) else 0):
+        _step(veh, dist, hold)
+    z, meas = np.zeros(2), dist.measure(veh.pos_ned_m, veh.vel_ned_mps)[0][:2]
+    errs = np.empty((len(a_ref), 2))
     for k in range(len(a_ref)):
         if k % meas_every == 0:
             meas = dist.measure(veh.pos_ned_m, veh.vel_ned_mps)[0][:2]
@@ -70,13 +76,18 @@ def fly(mission: Mission, inputs: np.ndarray, air: Air, u_budget: float, seed: i
         fb = np.clip(g.kp * err + g.ki_per_s * z, -g.max_m, g.max_m)
         sp = Setpoint(np.r_[p_ref[k] + fb, -2.0], np.r_[v_ref[k], 0.0], np.r_[a_ref[k], 0.0],
                       on, on, on)
-        acc = dist.lagged(veh.clip_command(track(sp, veh.pos_ned_m, veh.vel_ned_mps,
-                                                 veh.limits)), DT_S)
-        gust = dist.accel_mps2(DT_S)
-        veh.step(acc + (gust if gust is not None else 0.0), DT_S, armed=True)
+        _step(veh, dist, sp)
         errs[k] = veh.pos_ned_m[:2] - p_ref[min(k + 1, len(p_ref) - 1)]
     stay = np.abs(errs[k_end + int(1.0 / DT_S):]).max()  # from 1 s after the plan's end
     return float(np.abs(errs[:k_end]).max()), float(stay)
+
+
+def _step(veh: VehicleModel, dist: Disturbances, sp: Setpoint) -> None:
+    """One physics step as sim/server.py takes it: clipped command, lag, then wind/gust."""
+    acc = dist.lagged(veh.clip_command(track(sp, veh.pos_ned_m, veh.vel_ned_mps, veh.limits)),
+                      DT_S)
+    gust = dist.accel_mps2(DT_S)
+    veh.step(acc + (gust if gust is not None else 0.0), DT_S, armed=True)
 
 
 def report(mission: Mission, seeds: int) -> str:

@@ -13,8 +13,9 @@ MAX_HORIZON_S = 900.0
 BLOCK = 256
 
 
-def _impulse(ss: StateSpace) -> tuple[np.ndarray, float]:
-    """(K, outputs, inputs) impulse response samples C e^{At} B and the step dt_s."""
+def _impulse(ss: StateSpace, x0: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """(K, outputs, columns) samples of C e^{At} x0 (x0 = B by default: the impulse
+    response) and the step dt_s."""
     lam = ss.poles
     if not np.all(lam.real < 0):
         raise ValueError("the closed loop is unstable: no finite tube")
@@ -30,8 +31,8 @@ def _impulse(ss: StateSpace) -> tuple[np.ndarray, float]:
         powers[j] = phi @ powers[j - 1]
     cp = np.einsum("oi,jik->jok", ss.C, powers)
     jump = phi @ powers[-1]
-    x = ss.B.copy()
-    out = np.empty((blocks, BLOCK, ss.C.shape[0], ss.B.shape[1]))
+    x = (ss.B if x0 is None else np.asarray(x0, float).reshape(len(ss.A), -1)).copy()
+    out = np.empty((blocks, BLOCK, ss.C.shape[0], x.shape[1]))
     for b in range(blocks):
         out[b] = np.einsum("jok,kw->jow", cp, x)
         x = jump @ x
@@ -49,6 +50,13 @@ def l1_and_step_peak(ss: StateSpace) -> tuple[np.ndarray, np.ndarray]:
     s = np.cumsum(0.5 * (h[1:] + h[:-1]) * dt, axis=0)
     peak = np.maximum(np.abs(ss.D[None] + s).max(axis=0), np.abs(ss.D))
     return np.asarray(l1), np.asarray(peak)
+
+
+def free_response_peak(ss: StateSpace, output: str, x0: np.ndarray, offset: float = 0.0) -> float:
+    """max over t >= 0 of |offset + c e^{At} x0| for one output: a transient from a given
+    state around a steady value."""
+    h, _ = _impulse(ss, x0)
+    return float(np.abs(offset + h[:, ss.outputs.index(output), 0]).max())
 
 
 def stationary_std(ss: StateSpace, output: str, input_: str, intensity: float,

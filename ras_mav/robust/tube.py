@@ -6,7 +6,9 @@ the position noise n and the plan's own acceleration a_ref (through the attitude
 actuator lags and PX4's D term on the measured acceleration). Bounds, each per axis:
 
 - wind: a constant |d| <= |wind| (direction unknown, so the magnitude on every axis). Its
-  error is the peak of the step response (the wind switching on), times |wind|.
+  error is the larger of the step response's peak (the wind switching on in flight) and
+  the transient from the offset the vehicle held before the stream without the ground
+  correction (whose integral starts at zero), times |wind|.
 - plan: any a_ref with |a_ref| <= u_plan. Worst case: the L1 norm of the a_ref -> e impulse
   response times u_plan (bang-bang plans, which time-optimal plans are, come close to it).
 - gust: the Gauss-Markov process of sim/disturbances.py, sigma and tau; its stationary
@@ -16,9 +18,10 @@ actuator lags and PX4's D term on the measured acceleration). Bounds, each per a
 
 `Tube.stat_m` = wind + plan + k * sqrt(gust² + noise²) is the tube ras-mav plans with (k = 3):
 the clearance margin. `Tube.worst_m` is the guaranteed bound for bounded signals (L1 norms):
-any wind |d| <= |wind| (not only a constant one), any gust g' = (w - g)/tau_g with
-|w| <= k sigma (the Gauss-Markov gust's bandwidth, bounded), any noise |n| <= k sigma_n,
-any plan within u_plan; it is reported beside stat_m as the pessimistic end.
+any wind |d| <= |wind| (not only a constant one; or the start's transient if larger), any
+gust g' = (w - g)/tau_g with |w| <= k sigma (the Gauss-Markov gust's bandwidth, bounded),
+any noise |n| <= k sigma_n, any plan within u_plan; reported beside stat_m as the
+pessimistic end.
 
 The acceleration headroom uses k = 2 (K_SIGMA_HEADROOM): a time-optimal plan is at its
 bound nearly all the time, so k = 3 would leave moderate air almost nothing to plan with
@@ -29,15 +32,27 @@ which the 3-sigma clearance tube and the in-flight replanning of issue 13 must a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
 
 from ras_mav.frames import FieldFrame
-from ras_mav.robust._norms import feedthrough, l1_and_step_peak, stationary_std
+from ras_mav.robust._norms import (
+    feedthrough,
+    free_response_peak,
+    l1_and_step_peak,
+    stationary_std,
+)
 from ras_mav.robust.air import Air
-from ras_mav.robust.closed_loop import Loop, StateSpace, closed_loop, simulate, with_gust_filter
+from ras_mav.robust.closed_loop import (
+    NO_GROUND_CORRECTION,
+    Loop,
+    StateSpace,
+    closed_loop,
+    simulate,
+    with_gust_filter,
+)
 
 K_SIGMA = 3.0  # the clearance tube and the stay certificate
 K_SIGMA_HEADROOM = 2.0  # the acceleration budget (see headroom_for)
@@ -114,6 +129,28 @@ def _analysed(loop: Loop, gust_tau_s: float) -> tuple[StateSpace, np.ndarray, np
     return ss, l1, peak
 
 
+@lru_cache(maxsize=64)
+def _wind_peak(loop: Loop, output: str) -> float:
+    """Largest |output| per m/s² of constant wind: the wind switching on in flight (the
+    step response's peak), or the stream starting from the steady state the vehicle held
+    before it without ras-mav's ground correction (the executive's goto; its integral
+    starts at zero), whichever is larger."""
+    ss = closed_loop(loop)
+    i_d = ss.inputs.index("d_mps2")
+    step = float(l1_and_step_peak(ss)[1][ss.outputs.index(output), i_d])
+    if loop.ground == NO_GROUND_CORRECTION:
+        return step
+    held = closed_loop(replace(loop, ground=NO_GROUND_CORRECTION))
+    x_held = -np.linalg.solve(held.A, held.B[:, held.inputs.index("d_mps2")])
+    x0 = np.zeros(len(ss.states))
+    for k, name in enumerate(held.states):
+        x0[ss.states.index(name)] = x_held[k]
+    x_ss = -np.linalg.solve(ss.A, ss.B[:, i_d])  # the full loop's own steady state
+    c, d = ss.row(output)
+    settled = float(c @ x_ss + d[i_d])
+    return max(step, free_response_peak(ss, output, x0 - x_ss, offset=settled))
+
+
 def _noise_std(ss: StateSpace, output: str, air: Air, rate_hz: float) -> float:
     s = air.noise_pos_m
     if s <= 0:
@@ -136,11 +173,11 @@ def headroom_for(air: Air, loop: Loop, u_max_mps2: float = 1.0,
     noise) + L1(a_ref -> u_fb) u_plan. Solving |a_ref| + |u_fb| <= u_max for u_plan gives
     u_plan; the feedback allowance is what the bound needs beyond the bare wind and gust.
     """
-    ss, l1, peaks = _analysed(loop, air.gust_tau_s)
+    ss, l1, _ = _analysed(loop, air.gust_tau_s)
     wind, gust = air.wind_mps2, k_sigma * air.gust_mps2
-    i_d, i_a = ss.inputs.index("d_mps2"), ss.inputs.index("a_ref_mps2")
+    i_a = ss.inputs.index("a_ref_mps2")
     o_u = ss.outputs.index("u_fb_mps2")
-    peak, l1_ar = float(peaks[o_u, i_d]), float(l1[o_u, i_a])
+    peak, l1_ar = _wind_peak(loop, "u_fb_mps2"), float(l1[o_u, i_a])
     sigma_u = math.hypot(_gust_std(ss, "u_fb_mps2", air),
                          _noise_std(ss, "u_fb_mps2", air, loop.noise_rate_hz))
     u_plan = (u_max_mps2 - peak * wind - k_sigma * sigma_u) / (1.0 + l1_ar)
@@ -149,17 +186,18 @@ def headroom_for(air: Air, loop: Loop, u_max_mps2: float = 1.0,
 
 def tube_for(air: Air, loop: Loop, u_plan_mps2: float, k_sigma: float = K_SIGMA) -> Tube:
     """The tracking-error tube (metres, per axis) for plans using |a_ref| <= u_plan."""
-    ss, l1_all, peaks = _analysed(loop, air.gust_tau_s)
+    ss, l1_all, _ = _analysed(loop, air.gust_tau_s)
     i_d, i_n, i_a, i_g = (ss.inputs.index(k)
                           for k in ("d_mps2", "n_m", "a_ref_mps2", "w_gust_mps2"))
     o_e = ss.outputs.index("e_m")
     l1 = [float(v) for v in l1_all[o_e]]
-    wind = float(peaks[o_e, i_d]) * air.wind_mps2
+    wind = _wind_peak(loop, "e_m") * air.wind_mps2
     plan = l1[i_a] * max(0.0, u_plan_mps2)
     gust_s = _gust_std(ss, "e_m", air)
     noise_s = _noise_std(ss, "e_m", air, loop.noise_rate_hz)
     stat = wind + plan + k_sigma * math.hypot(gust_s, noise_s)
-    worst = (l1[i_d] * air.wind_mps2 + l1[i_g] * k_sigma * air.gust_mps2
+    worst = (max(l1[i_d], _wind_peak(loop, "e_m")) * air.wind_mps2
+             + l1[i_g] * k_sigma * air.gust_mps2
              + l1[i_n] * k_sigma * air.noise_pos_m + plan)
     return Tube(wind, plan, gust_s, noise_s, stat, worst, k_sigma, u_plan_mps2)
 
