@@ -32,6 +32,8 @@ def test_parse_defaults_levels_and_overrides():
     assert air_level("strong").level == "strong"
     with pytest.raises(KeyError, match="known: calm"):
         air_level("gale")
+    with pytest.raises(ValueError):
+        Air(gust_tau_s=0.0)
 
 
 @pytest.mark.parametrize("table, key_path, expected", [

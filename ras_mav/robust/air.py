@@ -36,6 +36,10 @@ class Air:
     lag_s: float = 0.0
     level: str = ""
 
+    def __post_init__(self) -> None:
+        if min(self.gust_mps2, self.noise_pos_m, self.lag_s) < 0 or not self.gust_tau_s > 0:
+            raise ValueError("gust, noise and lag must be >= 0 and gust_tau_s > 0")
+
     @property
     def wind_mps2(self) -> float:
         """Magnitude of the wind acceleration: the per-axis bound when its direction is
