@@ -1,33 +1,57 @@
 """Flight controller: arming, modes, offboard rules, failsafes, takeoff, land, auto-disarm.
 
 It turns the current mode and setpoint into a commanded acceleration for the vehicle and
-announces events (as short sentences) through a callback. No I/O here.
+announces events (as short sentences) through a callback. No I/O here. The tracking law is
+the vehicle's controller (``--vehicle ideal``: tracking.IdealController; ``--vehicle px4``:
+px4_control.Px4PositionController).
+
+PX4 answers (commander): a refused arm or mode switch is ``MAV_RESULT_TEMPORARILY_REJECTED``
+with a STATUSTEXT naming the reason; arming is refused in modes with
+``mode_req_prevent_arming`` (RTL, LAND: ModeUtil/mode_requirements.cpp) and in OFFBOARD
+without a live stream; OFFBOARD may be entered disarmed when the stream is live
+(HealthAndArmingChecks offboardCheck.cpp: a setpoint within COM_OF_LOSS_T).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from . import persona as P
+from .failsafe import offboard_loss_action
 from .params import Params
-from .tracking import Setpoint, brake, track
+from .tracking import Setpoint
 from .vehicle import VehicleModel
 
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_TEMPORARILY_REJECTED = 1
-MAV_RESULT_DENIED = 2
-MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_ACCEPTED = mav2.MAV_RESULT_ACCEPTED
+MAV_RESULT_TEMPORARILY_REJECTED = mav2.MAV_RESULT_TEMPORARILY_REJECTED
+MAV_RESULT_DENIED = mav2.MAV_RESULT_DENIED
+MAV_RESULT_UNSUPPORTED = mav2.MAV_RESULT_UNSUPPORTED
 
-LANDED_ON_GROUND = 1
-LANDED_IN_AIR = 2
-LANDED_TAKEOFF = 3
-LANDED_LANDING = 4
+LANDED_ON_GROUND = mav2.MAV_LANDED_STATE_ON_GROUND
+LANDED_IN_AIR = mav2.MAV_LANDED_STATE_IN_AIR
+LANDED_TAKEOFF = mav2.MAV_LANDED_STATE_TAKEOFF
+LANDED_LANDING = mav2.MAV_LANDED_STATE_LANDING
 
+GRAVITY_MPS2 = 9.80665
 REST_SPEED_MPS = 0.02
 LANDED_SPEED_MPS = 0.1
 TAKEOFF_TOL_M = 0.1
+RTL_TOL_M = 0.2
+NO_ARMING = (P.LAND, P.RTL)  # PX4 mode_req_prevent_arming
+
+
+class Controller(Protocol):
+    def reset(self) -> None: ...
+
+    def track(
+        self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False
+    ) -> np.ndarray: ...
+
+    def brake(self, veh: VehicleModel, dt_s: float) -> np.ndarray: ...
 
 
 class FlightController:
@@ -39,10 +63,14 @@ class FlightController:
         params: Params,
         vehicle: VehicleModel,
         on_event: Callable[[str, int], None],
+        controller: Controller,
+        rc_present: bool = False,
     ) -> None:
         self.persona = persona
         self.params = params
         self.vehicle = vehicle
+        self.ctl = controller
+        self.rc_present = rc_present
         self._emit = on_event
         self.armed = False
         self.mode = persona.mode(persona.initial_mode)
@@ -51,11 +79,13 @@ class FlightController:
         self._hold: Setpoint | None = None
         self._braking = False
         self._takeoff_d_m = 0.0
+        self._rtl_d_m = 0.0
         self._airborne_since_arm = not vehicle.on_ground
         self._landed_t_s: float | None = None
         self._sp_timed_out = False
         self.landed = vehicle.on_ground
         self.failsafes = 0
+        self.falling = False  # motors stopped in the air (Terminate / Disarm failsafe)
 
     # ----- queries
     @property
@@ -71,17 +101,32 @@ class FlightController:
     def setpoint_live(self, t_s: float) -> bool:
         return t_s - self.setpoint_t_s <= self.params["COM_OF_LOSS_T"]
 
+    def announce(self, text: str, severity: int) -> None:
+        """An event for the log and a STATUSTEXT (used by the commander too)."""
+        self._emit(text, severity)
+
+    def _refuse(self, text: str) -> int:
+        self._emit(text, mav2.MAV_SEVERITY_WARNING)
+        return MAV_RESULT_TEMPORARILY_REJECTED
+
     # ----- commands (return MAV_RESULT)
     def arm(self, t_s: float, force: bool = False) -> int:
         if self.armed:
             return MAV_RESULT_ACCEPTED
-        if self.mode.behaviour in (P.LAND, P.RTL) and not force:
-            self._emit(f"arming denied in {self.mode.name}", 4)
-            return MAV_RESULT_DENIED
+        if not force:
+            if self.mode.behaviour in NO_ARMING:
+                return self._refuse(f"Arming denied: {self.mode.name} not suitable, use Hold")
+            if (
+                self.mode.behaviour == P.OFFBOARD
+                and self.persona.offboard_needs_stream
+                and not self.setpoint_live(t_s)
+            ):
+                return self._refuse("Arming denied: no offboard setpoint stream")
         self.armed = True
         self._airborne_since_arm = not self.vehicle.on_ground
         self._landed_t_s = None
-        self._emit("armed", 6)
+        self.ctl.reset()
+        self._emit("armed", mav2.MAV_SEVERITY_INFO)
         if self.mode.behaviour == P.HOLD:
             self._enter_hold()
         return MAV_RESULT_ACCEPTED
@@ -90,23 +135,17 @@ class FlightController:
         if not self.armed:
             return MAV_RESULT_ACCEPTED
         if not self.landed and not force:
-            self._emit("disarm denied: not landed", 4)
-            return MAV_RESULT_DENIED
+            return self._refuse("Disarming denied: not landed")
         self.armed = False
-        self._emit("disarmed" + (f" ({reason})" if reason else ""), 6)
+        self._emit("disarmed" + (f" ({reason})" if reason else ""), mav2.MAV_SEVERITY_INFO)
         return MAV_RESULT_ACCEPTED
 
     def set_mode(self, mode: P.Mode, t_s: float) -> int:
         if mode.behaviour == P.OFFBOARD and self.persona.offboard_needs_stream:
-            if not self.armed or not self.setpoint_live(t_s):
-                why = "not armed" if not self.armed else "no setpoint stream"
-                self._emit(f"offboard rejected: {why}", 4)
-                return MAV_RESULT_TEMPORARILY_REJECTED
+            if not self.setpoint_live(t_s):
+                return self._refuse("offboard rejected: no setpoint stream")
         if mode.behaviour == P.TAKEOFF:
             return self.takeoff(t_s, self.params["MIS_TAKEOFF_ALT"])
-        if mode.behaviour == P.LAND and self.landed and not self.armed:
-            self._switch(mode)
-            return MAV_RESULT_ACCEPTED
         self._switch(mode)
         if mode.behaviour == P.OFFBOARD:
             self._sp_timed_out = False
@@ -116,11 +155,10 @@ class FlightController:
 
     def takeoff(self, t_s: float, height_m: float) -> int:
         if not self.armed:
-            self._emit("takeoff denied: not armed", 4)
-            return MAV_RESULT_TEMPORARILY_REJECTED
+            return self._refuse("takeoff denied: not armed")
         need = self.persona.takeoff_needs_mode
         if need is not None and self.mode.name != need:
-            self._emit(f"takeoff denied: not in {need}", 4)
+            self._emit(f"takeoff denied: not in {need}", mav2.MAV_SEVERITY_WARNING)
             return MAV_RESULT_DENIED
         self._takeoff_d_m = -abs(height_m)
         self._hold = Setpoint.hold(np.array([*self.vehicle.pos_ned_m[:2], self._takeoff_d_m]))
@@ -149,33 +187,43 @@ class FlightController:
         if mode == self.mode:
             return
         self.mode = mode
+        pos = self.vehicle.pos_ned_m
         if mode.behaviour == P.HOLD:
             self._enter_hold()
         elif mode.behaviour == P.LAND:
-            self._hold = Setpoint.hold(np.array([*self.vehicle.pos_ned_m[:2], 0.0]))
-        self._emit(f"mode {mode.name}", 6)
+            self._hold = Setpoint.hold(np.array([*pos[:2], 0.0]))
+        elif mode.behaviour == P.RTL:
+            # PX4 rtl: climb to RTL_RETURN_ALT first (never descend), then fly home and land
+            self._rtl_d_m = min(float(pos[2]), -self.params["RTL_RETURN_ALT"])
+        elif mode.behaviour == P.ALTCTL:
+            self._hold = Setpoint.hold(pos.copy())
+        self._emit(f"mode {mode.name}", mav2.MAV_SEVERITY_INFO)
 
     def _enter_hold(self) -> None:
         self._braking = True
         self._hold = None
 
+    def _track(self, sp: Setpoint, dt_s: float, auto: bool = True) -> np.ndarray:
+        return self.ctl.track(sp, self.vehicle, dt_s, auto)
+
     def _hold_accel(self, dt_s: float) -> np.ndarray:
         veh = self.vehicle
         if self._braking:
             if float(np.max(np.abs(veh.vel_ned_mps))) > REST_SPEED_MPS:
-                return brake(veh.vel_ned_mps, veh.limits, dt_s)
+                return self.ctl.brake(veh, dt_s)
             self._braking = False
             self._hold = Setpoint.hold(veh.pos_ned_m.copy())
         if self._hold is None:
             self._hold = Setpoint.hold(veh.pos_ned_m.copy())
-        return track(self._hold, veh.pos_ned_m, veh.vel_ned_mps, veh.limits)
+        return self._track(self._hold, dt_s)
 
     def update(self, t_s: float, dt_s: float) -> np.ndarray:
         """Commanded acceleration for the next physics step; runs timers and failsafes."""
         veh = self.vehicle
         self._update_landed(t_s)
         if not self.armed:
-            return np.zeros(3)
+            self.falling = self.falling and not veh.on_ground
+            return np.array([0.0, 0.0, GRAVITY_MPS2]) if self.falling else np.zeros(3)
         b = self.mode.behaviour
         if b == P.OFFBOARD:
             return self._offboard_accel(t_s, dt_s)
@@ -184,31 +232,43 @@ class FlightController:
                 abs(veh.pos_ned_m[2] - self._takeoff_d_m) < TAKEOFF_TOL_M
                 and abs(veh.vel_ned_mps[2]) < 0.1
             ):
-                self._emit("takeoff complete", 6)
+                self._emit("takeoff complete", mav2.MAV_SEVERITY_INFO)
                 self._switch(self.persona.mode(self.persona.hold_mode))
                 return self._hold_accel(dt_s)
-            return track(self._hold, veh.pos_ned_m, veh.vel_ned_mps, veh.limits)
+            assert self._hold is not None
+            return self._track(self._hold, dt_s)
         if b == P.LAND:
-            return self._land_accel()
+            return self._land_accel(dt_s)
         if b == P.RTL:
-            home = np.array([0.0, 0.0, veh.pos_ned_m[2]])
-            if (
-                float(np.linalg.norm(veh.pos_ned_m[:2])) < 0.2
-                and float(np.linalg.norm(veh.vel_ned_mps)) < 0.1
-            ):
-                self._switch(self.persona.mode(self.persona.land_mode))
-                return self._land_accel()
-            return track(Setpoint.hold(home), veh.pos_ned_m, veh.vel_ned_mps, veh.limits)
+            return self._rtl_accel(dt_s)
+        if b == P.ALTCTL and self._hold is not None:
+            z = np.zeros(3)
+            axes = np.array([False, False, True])
+            sp = Setpoint(self._hold.pos_ned_m, z, z, axes, np.zeros(3, bool), np.zeros(3, bool))
+            return self._track(sp, dt_s)
+        if b == P.STAB:
+            return np.zeros(3)
         return self._hold_accel(dt_s)
+
+    def _rtl_accel(self, dt_s: float) -> np.ndarray:
+        veh = self.vehicle
+        if veh.pos_ned_m[2] > self._rtl_d_m + RTL_TOL_M:  # still climbing: hold north/east
+            xy = veh.pos_ned_m[:2] if self._hold is None else self._hold.pos_ned_m[:2]
+            self._hold = Setpoint.hold(np.array([*xy, self._rtl_d_m]))
+            return self._track(self._hold, dt_s)
+        if (
+            float(np.linalg.norm(veh.pos_ned_m[:2])) < RTL_TOL_M
+            and float(np.linalg.norm(veh.vel_ned_mps)) < 0.1
+        ):
+            self._switch(self.persona.mode(self.persona.land_mode))
+            return self._land_accel(dt_s)
+        return self._track(Setpoint.hold(np.array([0.0, 0.0, self._rtl_d_m])), dt_s)
 
     def _offboard_accel(self, t_s: float, dt_s: float) -> np.ndarray:
         veh = self.vehicle
         age_s = t_s - self.setpoint_t_s
         if self.persona.setpoint_loss_failsafe and age_s > self.params["COM_OF_LOSS_T"]:
-            self.failsafes += 1
-            self._emit(f"failsafe: offboard setpoints lost for {age_s:.2f} s, braking to hold", 3)
-            self._switch(self.persona.mode(self.persona.hold_mode))
-            return self._hold_accel(dt_s)
+            return self._offboard_lost(t_s, age_s, dt_s)
         sp = self.setpoint
         if sp is None:
             return self._hold_accel(dt_s)
@@ -219,9 +279,24 @@ class FlightController:
                     self._emit("guided: velocity target timed out, stopping", 4)
                     self._enter_hold()
                 return self._hold_accel(dt_s)
-        return track(sp, veh.pos_ned_m, veh.vel_ned_mps, veh.limits)
+        return self.ctl.track(sp, veh, dt_s, False)
 
-    def _land_accel(self) -> np.ndarray:
+    def _offboard_lost(self, t_s: float, age_s: float, dt_s: float) -> np.ndarray:
+        """PX4's offboard-loss failsafe by COM_OBL_RC_ACT (see failsafe.py)."""
+        self.failsafes += 1
+        act = offboard_loss_action(self.params["COM_OBL_RC_ACT"], self.rc_present)
+        self._emit(
+            f"failsafe: offboard setpoints lost for {age_s:.2f} s, {act.text}",
+            mav2.MAV_SEVERITY_CRITICAL,
+        )
+        if act.mode is None:  # Terminate / Disarm: motors off in the air
+            self.disarm(t_s, force=True, reason=f"failsafe {act.text.split()[-1].lower()}")
+            self.falling = not self.vehicle.on_ground
+            return self.update(t_s, dt_s)
+        self._switch(self.persona.mode(act.mode))
+        return self.update(t_s, dt_s)
+
+    def _land_accel(self, dt_s: float) -> np.ndarray:
         veh = self.vehicle
         if self._hold is None:
             self._hold = Setpoint.hold(np.array([*veh.pos_ned_m[:2], 0.0]))
@@ -233,7 +308,7 @@ class FlightController:
             np.array([False, False, True]),
             np.zeros(3, bool),
         )
-        return track(sp, veh.pos_ned_m, veh.vel_ned_mps, veh.limits)
+        return self._track(sp, dt_s)
 
     def _update_landed(self, t_s: float) -> None:
         veh = self.vehicle
@@ -242,7 +317,7 @@ class FlightController:
         if landed and not self.landed:
             self._landed_t_s = t_s
             if self._airborne_since_arm or self.mode.behaviour == P.LAND:
-                self._emit("landed", 6)
+                self._emit("landed", mav2.MAV_SEVERITY_INFO)
         elif not landed and self.landed:
             self._landed_t_s = None
         if not veh.on_ground:

@@ -7,6 +7,7 @@ counters line on exit (Ctrl-C, SIGTERM or --duration). Exit 0 on a clean stop.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import stat
 import sys
@@ -15,9 +16,9 @@ from pathlib import Path
 
 from .config import SitlConfig
 from .disturbances import DisturbanceConfig
+from .params import SPECS
 from .persona import PERSONAS
 from .server import SitlServer
-from .vehicle import Limits
 
 
 def _floats(n: int, what: str):
@@ -51,6 +52,17 @@ def _hostport(text: str) -> tuple[str, int]:
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise argparse.ArgumentTypeError(f"target {text!r}: expected HOST:PORT")
     return host, int(port)
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if not sep or not name or not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"param {text!r}: expected NAME=NUMBER")
+    return name.strip().upper(), number
 
 
 def _positive(text: str) -> float:
@@ -118,8 +130,56 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--signing-key", default=None, metavar="HEX64")
     p.add_argument("--signing-key-file", type=Path, default=None, metavar="PATH")
-    p.add_argument("--accel-max", type=_positive, default=1.0, help="horizontal, m/s^2 per axis")
-    p.add_argument("--speed-max", type=_positive, default=1.0, help="horizontal, m/s per axis")
+    p.add_argument(
+        "--accel-max",
+        type=_positive,
+        default=None,
+        help="MPC_ACC_HOR, m/s^2 (ideal: per axis, default 1; px4: auto modes, default 3)",
+    )
+    p.add_argument(
+        "--speed-max",
+        type=_positive,
+        default=None,
+        help="MPC_XY_VEL_MAX, m/s (ideal: per axis, default 1; px4: norm, default 12)",
+    )
+    p.add_argument(
+        "--vehicle",
+        choices=("ideal", "px4"),
+        default="ideal",
+        help="ideal: the paper's double integrator; px4: PX4's position controller + tilt lag",
+    )
+    p.add_argument(
+        "--takeoff-floor",
+        action="store_true",
+        help="PX4: MIS_TAKEOFF_ALT is the minimum NAV_TAKEOFF height (off: any height)",
+    )
+    p.add_argument(
+        "--rc",
+        action="store_true",
+        help="a valid RC is present (PX4's manual failsafe fall-backs can run)",
+    )
+    p.add_argument(
+        "--gcs-target",
+        type=_hostport,
+        action="append",
+        default=None,
+        metavar="HOST:PORT",
+        help="send to (repeatable) on a normal-mode link (PX4 GCS rates)",
+    )
+    p.add_argument(
+        "--link-rates",
+        choices=("px4", "compat"),
+        default="px4",
+        help="px4: PX4's per-link stream tables; compat: the old single table",
+    )
+    p.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=None,
+        metavar="NAME=VALUE",
+        help="starting parameter value (repeatable), e.g. COM_OBL_RC_ACT=0",
+    )
     p.add_argument("--physics-hz", type=float, default=250.0)
     p.add_argument(
         "--duration",
@@ -174,8 +234,34 @@ def _load_key(args: argparse.Namespace) -> bytes | None:
     return _parse_key(data.decode("ascii", "replace"))
 
 
+class ParamArgError(ValueError):
+    pass
+
+
+def _start_params(args: argparse.Namespace) -> dict[str, float]:
+    """--param values plus --accel-max / --speed-max, each checked against its range."""
+    specs = {s.name: s for s in SPECS}
+    values = dict(args.param or [])
+    if args.accel_max is not None:
+        values["MPC_ACC_HOR"] = args.accel_max
+    if args.speed_max is not None:
+        values["MPC_XY_VEL_MAX"] = args.speed_max
+    for name, value in values.items():
+        spec = specs.get(name)
+        if spec is None:
+            raise ParamArgError(f"--param {name}: unknown parameter")
+        if not spec.min_value <= value <= spec.max_value or (
+            spec.integer and value != int(value)
+        ):
+            kind = "an integer " if spec.integer else ""
+            raise ParamArgError(
+                f"--param {name}={value:g}: expected {kind}in [{spec.min_value:g}, "
+                f"{spec.max_value:g}]"
+            )
+    return values
+
+
 def config_from_args(args: argparse.Namespace) -> SitlConfig:
-    limits = Limits(accel_max_xy_mps2=args.accel_max, speed_max_xy_mps=args.speed_max)
     dist = DisturbanceConfig(
         wind_ne_mps2=tuple(args.wind),
         gust_sigma_mps2=args.gust[0],
@@ -191,9 +277,14 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         instance=args.instance,
         start_ned_m=tuple(args.start),
         targets=args.target,
+        gcs_targets=args.gcs_target,
         listen_port=args.listen,
         bind_host=args.bind,
-        limits=limits,
+        vehicle=args.vehicle,
+        takeoff_floor=args.takeoff_floor,
+        rc_present=args.rc,
+        link_rates=args.link_rates,
+        params=_start_params(args),
         disturbances=dist,
         signing_key=_load_key(args),
         physics_hz=args.physics_hz,
@@ -215,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         cfg = config_from_args(args)
-    except KeyFileError as exc:
+    except (KeyFileError, ParamArgError) as exc:
         print(f"sitl: error: {exc}", file=sys.stderr)
         return 2
     cfg.on_event = _say

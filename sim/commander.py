@@ -21,7 +21,7 @@ from .autopilot import (
 )
 from .streams import MessageFactory, StreamSchedule
 
-FORCE_MAGIC = 21196
+FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 that forces (MAVLink common.xml)
 
 
 @dataclass
@@ -45,16 +45,49 @@ class Commander:
         schedule: StreamSchedule,
         factory: MessageFactory,
         home_alt_m: float,
+        takeoff_floor: bool = False,
     ) -> None:
         self.fc = fc
         self.schedule = schedule
         self.factory = factory
         self.home_alt_m = home_alt_m
+        self.takeoff_floor = takeoff_floor
 
-    def handle(self, command: int, params: Sequence[float], t_s: float) -> CommandOutcome:
-        """Run one command (params p1..p7, NaN allowed) at vehicle time ``t_s``."""
+    def _takeoff_height(self, alt: float) -> float:
+        """Height above home for NAV_TAKEOFF param 7 (PX4: AMSL; ArduPilot: relative).
+
+        With the floor on, as PX4's navigator takeoff.cpp: MIS_TAKEOFF_ALT is the minimum, a
+        lower request is raised to it ("Using minimum takeoff altitude", critical when more
+        than 0.1 m below), and a missing altitude takes it (the same text, as info).
+        """
+        fc = self.fc
+        floor_m = fc.params["MIS_TAKEOFF_ALT"]
+        if not math.isfinite(alt):
+            if self.takeoff_floor:
+                fc.announce(f"Using minimum takeoff altitude: {floor_m:.2f} m", 6)
+            return floor_m
+        height = alt - self.home_alt_m if fc.persona.takeoff_alt_is_amsl else alt
+        if self.takeoff_floor and height < floor_m:
+            if height < floor_m - 0.1:
+                fc.announce(f"Using minimum takeoff altitude: {floor_m:.2f} m", 2)
+            height = floor_m
+        return height
+
+    def handle(
+        self,
+        command: int,
+        params: Sequence[float],
+        t_s: float,
+        schedule: StreamSchedule | None = None,
+    ) -> CommandOutcome:
+        """Run one command (params p1..p7, NaN allowed) at vehicle time ``t_s``.
+
+        ``schedule`` is the stream table of the link the command came in on (PX4: a
+        SET_MESSAGE_INTERVAL changes the rate on that link only); default the onboard link's.
+        """
         p = [float(x) for x in params]
         fc = self.fc
+        sched = schedule if schedule is not None else self.schedule
         if command == mav2.MAV_CMD_COMPONENT_ARM_DISARM:
             force = _finite(p[1], 0.0) == FORCE_MAGIC
             arm = _finite(p[0], 0.0)
@@ -71,14 +104,9 @@ class Commander:
                 return CommandOutcome(MAV_RESULT_UNSUPPORTED)
             return CommandOutcome(fc.set_mode(mode, t_s))
         if command == mav2.MAV_CMD_NAV_TAKEOFF:
-            default_h = fc.params["MIS_TAKEOFF_ALT"]
-            alt = p[6]
-            if not math.isfinite(alt):
-                height = default_h
-            elif fc.persona.takeoff_alt_is_amsl:
-                height = alt - self.home_alt_m
-            else:
-                height = alt
+            if not fc.armed:
+                return CommandOutcome(fc.takeoff(t_s, 0.0))  # refused: not armed
+            height = self._takeoff_height(p[6])
             if not 0.1 <= height <= 1000.0:
                 return CommandOutcome(MAV_RESULT_DENIED)
             return CommandOutcome(fc.takeoff(t_s, height))
@@ -91,14 +119,14 @@ class Commander:
         if command == mav2.MAV_CMD_SET_MESSAGE_INTERVAL:
             if not math.isfinite(p[0]) or not math.isfinite(p[1]):
                 return CommandOutcome(MAV_RESULT_DENIED)
-            ok = self.schedule.set_interval_us(int(p[0]), p[1], t_s)
+            ok = sched.set_interval_us(int(p[0]), p[1], t_s)
             return CommandOutcome(MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
         if command == mav2.MAV_CMD_GET_MESSAGE_INTERVAL:
             if not math.isfinite(p[0]):
                 return CommandOutcome(MAV_RESULT_DENIED)
             mid = int(p[0])
             reply = self.factory.mav.message_interval_encode(
-                mid & 0xFFFF, self.schedule.interval_us(mid) if self.schedule.can_build(mid) else 0
+                mid & 0xFFFF, sched.interval_us(mid) if sched.can_build(mid) else 0
             )
             return CommandOutcome(MAV_RESULT_ACCEPTED, [reply])
         if command in (mav2.MAV_CMD_REQUEST_MESSAGE, mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):

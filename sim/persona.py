@@ -13,16 +13,31 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_MODE_FLAG_SAFETY_ARMED = 128
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+MAV_AUTOPILOT_ARDUPILOTMEGA = mav2.MAV_AUTOPILOT_ARDUPILOTMEGA
+MAV_AUTOPILOT_PX4 = mav2.MAV_AUTOPILOT_PX4
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+MAV_MODE_FLAG_SAFETY_ARMED = mav2.MAV_MODE_FLAG_SAFETY_ARMED
+
+# PX4 main / sub mode numbers: src/modules/commander/px4_custom_mode.h (not in the dialect)
+PX4_MAIN_ALTCTL = 2
+PX4_MAIN_POSCTL = 3
+PX4_MAIN_AUTO = 4
+PX4_MAIN_OFFBOARD = 6
+PX4_MAIN_STABILIZED = 7
+PX4_AUTO_TAKEOFF = 2
+PX4_AUTO_LOITER = 3
+PX4_AUTO_RTL = 5
+PX4_AUTO_LAND = 6
 
 HOLD = "hold"
 OFFBOARD = "offboard"
 TAKEOFF = "takeoff"
 LAND = "land"
 RTL = "rtl"
+ALTCTL = "altctl"  # PX4 Altitude with centred sticks: hold height, no horizontal control
+STAB = "stab"  # PX4 Stabilized with centred sticks: level, hover thrust
 
 
 @dataclass(frozen=True)
@@ -69,7 +84,7 @@ class Persona:
         for m in self.modes:
             if m.custom_mode == custom_mode:
                 return m
-        if self.autopilot == MAV_AUTOPILOT_PX4 and (custom_mode >> 16) & 0xFF != 4:
+        if self.autopilot == MAV_AUTOPILOT_PX4 and (custom_mode >> 16) & 0xFF != PX4_MAIN_AUTO:
             main_only = custom_mode & 0x00FF0000
             for m in self.modes:
                 if m.custom_mode == main_only:
@@ -89,12 +104,14 @@ PX4 = Persona(
     name="px4",
     autopilot=MAV_AUTOPILOT_PX4,
     modes=(
-        Mode("POSCTL", _px4(3), HOLD),
-        Mode("OFFBOARD", _px4(6), OFFBOARD),
-        Mode("TAKEOFF", _px4(4, 2), TAKEOFF),
-        Mode("LOITER", _px4(4, 3), HOLD),
-        Mode("RTL", _px4(4, 5), RTL),
-        Mode("LAND", _px4(4, 6), LAND),
+        Mode("ALTCTL", _px4(PX4_MAIN_ALTCTL), ALTCTL),
+        Mode("POSCTL", _px4(PX4_MAIN_POSCTL), HOLD),
+        Mode("OFFBOARD", _px4(PX4_MAIN_OFFBOARD), OFFBOARD),
+        Mode("STABILIZED", _px4(PX4_MAIN_STABILIZED), STAB),
+        Mode("TAKEOFF", _px4(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF), TAKEOFF),
+        Mode("LOITER", _px4(PX4_MAIN_AUTO, PX4_AUTO_LOITER), HOLD),
+        Mode("RTL", _px4(PX4_MAIN_AUTO, PX4_AUTO_RTL), RTL),
+        Mode("LAND", _px4(PX4_MAIN_AUTO, PX4_AUTO_LAND), LAND),
     ),
     initial_mode="LOITER",
     offboard_mode="OFFBOARD",
@@ -112,14 +129,14 @@ ARDUPILOT = Persona(
     name="ardupilot",
     autopilot=MAV_AUTOPILOT_ARDUPILOTMEGA,
     modes=(
-        Mode("STABILIZE", 0, HOLD),
-        Mode("ALT_HOLD", 2, HOLD),
-        Mode("GUIDED", 4, OFFBOARD),
-        Mode("LOITER", 5, HOLD),
-        Mode("RTL", 6, RTL),
-        Mode("LAND", 9, LAND),
-        Mode("POSHOLD", 16, HOLD),
-        Mode("BRAKE", 17, HOLD),
+        Mode("STABILIZE", mav2.COPTER_MODE_STABILIZE, HOLD),
+        Mode("ALT_HOLD", mav2.COPTER_MODE_ALT_HOLD, HOLD),
+        Mode("GUIDED", mav2.COPTER_MODE_GUIDED, OFFBOARD),
+        Mode("LOITER", mav2.COPTER_MODE_LOITER, HOLD),
+        Mode("RTL", mav2.COPTER_MODE_RTL, RTL),
+        Mode("LAND", mav2.COPTER_MODE_LAND, LAND),
+        Mode("POSHOLD", mav2.COPTER_MODE_POSHOLD, HOLD),
+        Mode("BRAKE", mav2.COPTER_MODE_BRAKE, HOLD),
     ),
     initial_mode="STABILIZE",
     offboard_mode="GUIDED",

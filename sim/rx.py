@@ -22,6 +22,7 @@ SYSID = 1
 COMPID = 1
 UNSIGNED_OK = (mav2.MAVLINK_MSG_ID_HEARTBEAT, mav2.MAVLINK_MSG_ID_RADIO_STATUS)
 STATUSTEXT_PERIOD_S = 5.0
+# MAVLink FTP payload codes (mavlink.io/en/services/ftp.html; not in the dialect)
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
 
@@ -160,7 +161,9 @@ class RxHandler:
             msg.param6,
             msg.param7,
         )
-        outcome = self.srv.commander.handle(msg.command, params, self.srv.time_s)
+        outcome = self.srv.commander.handle(
+            msg.command, params, self.srv.time_s, self.srv.link_for(addr).schedule
+        )
         self._ack(msg, msg.command, outcome, addr)
 
     def _command_int(self, msg, addr) -> None:
@@ -168,7 +171,9 @@ class RxHandler:
             return
         self.srv.count("commands")
         params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
-        outcome = self.srv.commander.handle(msg.command, params, self.srv.time_s)
+        outcome = self.srv.commander.handle(
+            msg.command, params, self.srv.time_s, self.srv.link_for(addr).schedule
+        )
         self._ack(msg, msg.command, outcome, addr)
 
     def _setpoint(self, msg, addr) -> None:
@@ -244,7 +249,7 @@ class RxHandler:
             return
         fc = self.srv.fc
         mode = fc.persona.mode_from_custom(msg.custom_mode)
-        result = 3 if mode is None else fc.set_mode(mode, self.srv.time_s)
+        result = mav2.MAV_RESULT_UNSUPPORTED if mode is None else fc.set_mode(mode, self.srv.time_s)
         self._ack(msg, mav2.MAVLINK_MSG_ID_SET_MODE, CommandOutcome(result), addr)
 
     def _timesync(self, msg, addr) -> None:

@@ -26,9 +26,14 @@ from .config import SitlConfig
 from .disturbances import Disturbances
 from .params import Params
 from .persona import PERSONAS
+from .px4_control import Px4PositionController, Px4Vehicle
 from .rx import RxHandler
-from .streams import MessageFactory, StreamSchedule
+from .streams import COMPAT, ONBOARD, MessageFactory, StreamSchedule
+from .tracking import IdealController
 from .vehicle import VehicleModel
+
+VEHICLES = ("ideal", "px4")
+LINK_RATES = ("px4", "compat")
 
 MAX_CATCHUP_STEPS = 64
 MAX_DATAGRAMS_PER_WAKE = 256
@@ -53,6 +58,15 @@ class Event:
     text: str
 
 
+@dataclass
+class LinkState:
+    """One MAVLink link as PX4 runs it: a mode, its stream table, its addresses."""
+
+    mode: str
+    schedule: StreamSchedule
+    targets: list[tuple[str, int]]
+
+
 class _Capture:
     """File-like sink so pymavlink's send() hands us the packed bytes (and keeps seq)."""
 
@@ -69,6 +83,10 @@ class SitlServer:
     def __init__(self, config: SitlConfig) -> None:
         if config.autopilot not in PERSONAS:
             raise ValueError(f"unknown autopilot {config.autopilot!r}")
+        if config.vehicle not in VEHICLES:
+            raise ValueError(f"unknown vehicle {config.vehicle!r} (expected ideal or px4)")
+        if config.link_rates not in LINK_RATES:
+            raise ValueError(f"unknown link rates {config.link_rates!r} (expected px4 or compat)")
         self.config = config
         self.persona = PERSONAS[config.autopilot]
         self.events: list[Event] = []
@@ -87,15 +105,42 @@ class SitlServer:
             self._tx.signing.sign_outgoing = True
             self._tx.signing.link_id = 0
             self._tx.signing.timestamp = signing.signing_timestamp_now()
-        self.vehicle = VehicleModel(config.start_ned_m, config.limits)
-        self.params = Params(config.limits)
+        px4_vehicle = config.vehicle == "px4"
+        self.params = Params(config.limits, px4_vehicle, config.params)
+        self.vehicle: VehicleModel
+        if px4_vehicle:
+            self.vehicle = Px4Vehicle(config.start_ned_m, self.params)
+            controller: Px4PositionController | IdealController = Px4PositionController(
+                self.params
+            )
+        else:
+            self.vehicle = VehicleModel(config.start_ned_m, self.params.limits)
+            controller = IdealController()
         self.disturbances = Disturbances(config.disturbances)
-        self.fc = FlightController(self.persona, self.params, self.vehicle, self._on_fc_event)
+        self.fc = FlightController(
+            self.persona,
+            self.params,
+            self.vehicle,
+            self._on_fc_event,
+            controller,
+            rc_present=config.rc_present,
+        )
         home = (config.home_lat_deg, config.home_lon_deg, config.home_alt_m)
         self.factory = MessageFactory(self._tx, self.fc, self.disturbances, home)
-        self.schedule = StreamSchedule()
-        self.commander = Commander(self.fc, self.schedule, self.factory, config.home_alt_m)
-        self._targets = [(h, int(p)) for h, p in config.resolved_targets()]
+        self.links = [
+            LinkState(
+                mode,
+                StreamSchedule(COMPAT if config.link_rates == "compat" else mode),
+                [(h, int(p)) for h, p in addrs],
+            )
+            for mode, addrs in config.resolved_links()
+            if addrs or mode == ONBOARD
+        ]
+        self.schedule = self.links[0].schedule  # the onboard link's (in-process API)
+        self.commander = Commander(
+            self.fc, self.schedule, self.factory, config.home_alt_m, config.takeoff_floor
+        )
+        self._targets = [a for link in self.links for a in link.targets]
         self._peers: dict[tuple[str, int], float] = {}
         self.rx = RxHandler(self)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -212,11 +257,29 @@ class SitlServer:
         while len(self._peers) > MAX_PEERS:
             self._peers.pop(next(iter(self._peers)))
 
-    def send(self, msg: mav2.MAVLink_message, addr: tuple[str, int] | None = None) -> None:
-        """Send to one address, or to every target and peer when addr is None."""
+    def link_for(self, addr: tuple[str, int]) -> LinkState:
+        """The link an address belongs to: its target's, else the first (onboard) link."""
+        for link in self.links:
+            if addr in link.targets:
+                return link
+        return self.links[0]
+
+    def _link_addrs(self, link: LinkState) -> list[tuple[str, int]]:
+        if link is self.links[0]:
+            return link.targets + list(self._peers)
+        return list(link.targets)
+
+    def send(
+        self,
+        msg: mav2.MAVLink_message,
+        addr: tuple[str, int] | None = None,
+        dests: list[tuple[str, int]] | None = None,
+    ) -> None:
+        """Send to one address, to ``dests``, or to every target and peer when both are None."""
         self._tx.send(msg)
         buf = self._capture.buf
-        dests = [addr] if addr is not None else self._targets + list(self._peers)
+        if dests is None:
+            dests = [addr] if addr is not None else self._targets + list(self._peers)
         for d in dests:
             try:
                 self._sock.sendto(buf, d)
@@ -255,7 +318,9 @@ class SitlServer:
 
     def _physics_step(self) -> None:
         dt = self._dt_s
-        cmd = self.vehicle.clip_command(self.fc.update(self._t_s, dt))
+        cmd = self.fc.update(self._t_s, dt)
+        if not self.fc.falling:  # a stopped-motor fall is not limited by the controller
+            cmd = self.vehicle.clip_command(cmd)
         acc = self.disturbances.lagged(cmd, dt)
         dist = self.disturbances.accel_mps2(dt)
         if dist is not None and self.fc.armed and not self.vehicle.on_ground:
@@ -312,10 +377,18 @@ class SitlServer:
                 self._truth_file.flush()
 
     def _send_due(self) -> None:
-        for mid in self.schedule.due(self._t_s):
-            msg = self.factory.build(mid, self._t_s)
-            if msg is not None:
-                self.send(msg)
+        built: dict[int, mav2.MAVLink_message | None] = {}
+        for link in self.links:
+            due = link.schedule.due(self._t_s)
+            if not due:
+                continue
+            dests = self._link_addrs(link)
+            for mid in due:
+                if mid not in built:
+                    built[mid] = self.factory.build(mid, self._t_s)
+                msg = built[mid]
+                if msg is not None:
+                    self.send(msg, dests=dests)
 
     def _drain(self) -> None:
         with self._lock:

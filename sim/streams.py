@@ -1,7 +1,10 @@
-"""Telemetry: which messages are streamed at what rate, and how each one is built.
+"""Telemetry: which messages are streamed at what rate on each link, and how each is built.
 
 Rates are in vehicle time, so at speed S a 30 Hz stream arrives at 30*S Hz of wall time
-(as in PX4 SITL with a speed factor). SET_MESSAGE_INTERVAL changes them at run time.
+(as in PX4 SITL with a speed factor). Each link has its own table, PX4's default for its
+mode (mavlink_main.cpp ``Mavlink::configure_streams_to_default``: MAVLINK_MODE_ONBOARD for
+the offboard-API link to 14540, MAVLINK_MODE_NORMAL for the GCS link to 14550);
+SET_MESSAGE_INTERVAL changes the table of the link it came from.
 """
 
 from __future__ import annotations
@@ -18,18 +21,51 @@ from .persona import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARM
 EARTH_RADIUS_M = 6378137.0
 GRAVITY_MPS2 = 9.80665
 
-DEFAULT_RATES_HZ: dict[int, float] = {
-    mav2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    mav2.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
-    mav2.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
-    mav2.MAVLINK_MSG_ID_ATTITUDE: 20.0,
-    mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
-    mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
-    mav2.MAVLINK_MSG_ID_VFR_HUD: 4.0,
-    mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
-    mav2.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
-    mav2.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+ONBOARD = "onboard"
+NORMAL = "normal"
+COMPAT = "compat"  # the single table this SITL used before per-link modes (--link-rates)
+GPS_RATE_HZ = 10.0  # PX4 streams GPS_RAW_INT "unlimited" on onboard: every GPS sample
+
+# PX4 mavlink_main.cpp configure_streams_to_default(), for the messages this SITL builds
+LINK_RATES_HZ: dict[str, dict[int, float]] = {
+    ONBOARD: {
+        mav2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+        mav2.MAVLINK_MSG_ID_SYS_STATUS: 5.0,
+        mav2.MAVLINK_MSG_ID_GPS_RAW_INT: GPS_RATE_HZ,
+        mav2.MAVLINK_MSG_ID_ATTITUDE: 100.0,
+        mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+        mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
+        mav2.MAVLINK_MSG_ID_VFR_HUD: 10.0,
+        mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+        mav2.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+        mav2.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    },
+    NORMAL: {
+        mav2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+        mav2.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+        mav2.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+        mav2.MAVLINK_MSG_ID_ATTITUDE: 15.0,
+        mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+        mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+        mav2.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+        mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+        mav2.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+        mav2.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    },
+    COMPAT: {
+        mav2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+        mav2.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
+        mav2.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+        mav2.MAVLINK_MSG_ID_ATTITUDE: 20.0,
+        mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+        mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+        mav2.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+        mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+        mav2.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+        mav2.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    },
 }
+DEFAULT_RATES_HZ = LINK_RATES_HZ[ONBOARD]
 ON_REQUEST = (mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)
 
 _SENSORS = (
@@ -50,25 +86,27 @@ _CAPABILITIES = (
 
 
 class StreamSchedule:
-    """Per-message intervals in vehicle seconds and their next due times."""
+    """One link's per-message intervals in vehicle seconds and their next due times."""
 
-    def __init__(self) -> None:
-        self._interval_s = {mid: 1.0 / hz for mid, hz in DEFAULT_RATES_HZ.items()}
+    def __init__(self, mode: str = ONBOARD) -> None:
+        self.mode = mode
+        self._defaults_hz = LINK_RATES_HZ[mode]
+        self._interval_s = {mid: 1.0 / hz for mid, hz in self._defaults_hz.items()}
         self._next_s = dict.fromkeys(self._interval_s, 0.0)
 
     def can_build(self, msgid: int) -> bool:
-        return msgid in DEFAULT_RATES_HZ or msgid in ON_REQUEST
+        return msgid in self._defaults_hz or msgid in ON_REQUEST
 
     def set_interval_us(self, msgid: int, interval_us: float, t_s: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, else microseconds."""
-        if msgid not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
+        if msgid not in self._defaults_hz or not math.isfinite(interval_us):
             return False
         if interval_us < 0:
             self._interval_s.pop(msgid, None)
             self._next_s.pop(msgid, None)
             return True
         if interval_us == 0:
-            interval_s = 1.0 / DEFAULT_RATES_HZ[msgid]
+            interval_s = 1.0 / self._defaults_hz[msgid]
         else:
             interval_s = max(interval_us * 1e-6, 1e-3)
         self._interval_s[msgid] = interval_s

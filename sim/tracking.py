@@ -15,17 +15,17 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from .vehicle import Limits
+from .vehicle import Limits, VehicleModel
 
-IGNORE_POS = 0x007
-IGNORE_VEL = 0x038
-IGNORE_ACC = 0x1C0
-FORCE_SET = 0x200
-IGNORE_YAW = 0x400
-IGNORE_YAW_RATE = 0x800
+FORCE_SET = mav2.POSITION_TARGET_TYPEMASK_FORCE_SET
+IGNORE_YAW = mav2.POSITION_TARGET_TYPEMASK_YAW_IGNORE
 
-FRAME_LOCAL_NED = 1
+FRAME_LOCAL_NED = mav2.MAV_FRAME_LOCAL_NED
+# PX4 mavlink_receiver.cpp takes MAV_FRAME_BODY_NED velocity/acceleration and rotates it by
+# the vehicle's yaw; this vehicle's yaw is always 0, so the rotation is the identity.
+FRAME_BODY_NED = mav2.MAV_FRAME_BODY_NED
 POS_LIMIT_M = 1.0e5
 VEL_LIMIT_MPS = 100.0
 ACC_LIMIT_MPS2 = 100.0
@@ -76,13 +76,15 @@ def parse_local_ned(
     yaw_rad: float,
 ) -> Setpoint:
     """Decode SET_POSITION_TARGET_LOCAL_NED fields; raise SetpointError if unusable."""
-    if frame != FRAME_LOCAL_NED:
-        raise SetpointError(f"frame {frame} unsupported (only MAV_FRAME_LOCAL_NED)")
+    if frame not in (FRAME_LOCAL_NED, FRAME_BODY_NED):
+        raise SetpointError(f"frame {frame} unsupported (LOCAL_NED, BODY_NED)")
     if type_mask & FORCE_SET:
         raise SetpointError("force setpoints unsupported")
     use_pos, use_vel, use_acc = _bits(type_mask, 0), _bits(type_mask, 3), _bits(type_mask, 6)
     if not (use_pos.any() or use_vel.any() or use_acc.any()):
         raise SetpointError(f"type_mask 0x{type_mask:04X} uses no field")
+    if frame == FRAME_BODY_NED and use_pos.any():
+        raise SetpointError("BODY_NED position unsupported (velocity/acceleration only)")
     arrays = []
     for name, values, used, limit in (
         ("position", pos, use_pos, POS_LIMIT_M),
@@ -109,8 +111,9 @@ def track(
     v_lo, v_hi = limits.speed_bounds_mps()
     err = np.where(sp.use_pos, sp.pos_ned_m - pos_ned_m, 0.0)
     # stop-able approach speed: never faster than braking at BRAKE_FRACTION of the limit
+    a_brake = np.minimum(-a_lo, a_hi)
     approach = np.minimum(
-        KP_POS_PER_S * np.abs(err), np.sqrt(2.0 * BRAKE_FRACTION * a_hi * np.abs(err))
+        KP_POS_PER_S * np.abs(err), np.sqrt(2.0 * BRAKE_FRACTION * a_brake * np.abs(err))
     )
     v_des = np.where(sp.use_vel, sp.vel_ned_mps, 0.0) + np.sign(err) * approach
     v_des = np.clip(v_des, v_lo, v_hi)
@@ -124,3 +127,16 @@ def brake(vel_ned_mps: np.ndarray, limits: Limits, dt_s: float) -> np.ndarray:
     """Maximum deceleration to rest, ending exactly at zero velocity."""
     a_lo, a_hi = limits.accel_bounds_mps2()
     return np.clip(-vel_ned_mps / dt_s, a_lo, a_hi)
+
+
+class IdealController:
+    """Today's stiff per-axis tracker (``--vehicle ideal``): stateless, exact on a feasible plan."""
+
+    def reset(self) -> None:
+        """Nothing to reset: the ideal tracker keeps no state."""
+
+    def track(self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False) -> np.ndarray:
+        return track(sp, veh.pos_ned_m, veh.vel_ned_mps, veh.limits)
+
+    def brake(self, veh: VehicleModel, dt_s: float) -> np.ndarray:
+        return brake(veh.vel_ned_mps, veh.limits, dt_s)

@@ -22,13 +22,17 @@ class Limits:
 
     accel_max_xy_mps2: float = 1.0
     speed_max_xy_mps: float = 1.0
-    accel_max_z_mps2: float = 2.0
+    accel_max_up_mps2: float = 2.0  # PX4 MPC_ACC_UP_MAX
+    accel_max_down_mps2: float = 2.0  # PX4 MPC_ACC_DOWN_MAX
     speed_max_up_mps: float = 1.5
     speed_max_down_mps: float = 1.0
+    tilt_max_deg: float = 45.0  # PX4 MPC_TILTMAX_AIR; only the px4 vehicle uses it
 
     def accel_bounds_mps2(self) -> tuple[np.ndarray, np.ndarray]:
-        a = np.array([self.accel_max_xy_mps2, self.accel_max_xy_mps2, self.accel_max_z_mps2])
-        return -a, a
+        a = self.accel_max_xy_mps2
+        lo = np.array([-a, -a, -self.accel_max_up_mps2])
+        hi = np.array([a, a, self.accel_max_down_mps2])
+        return lo, hi
 
     def speed_bounds_mps(self) -> tuple[np.ndarray, np.ndarray]:
         v = self.speed_max_xy_mps

@@ -23,10 +23,14 @@ def _set_mode_ack(link, mode):
     return recv(link, "COMMAND_ACK", 3, lambda m: m.command == MAV.MAV_CMD_DO_SET_MODE)
 
 
-def test_offboard_refused_without_stream_or_arming():
+def test_offboard_refused_without_stream():
+    """PX4: OFFBOARD needs a live stream (armed or not: disarmed with a stream is accepted)."""
     with sitl_with_gcs(speed=4.0, start_ned_m=(0, 0, -3)) as (srv, link):
-        _setpoint(link)
         assert _set_mode_ack(link, "OFFBOARD").result == MAV.MAV_RESULT_TEMPORARILY_REJECTED
+        _setpoint(link)
+        assert _set_mode_ack(link, "OFFBOARD").result == MAV.MAV_RESULT_ACCEPTED
+        assert not srv.truth().armed and srv.truth().mode == "OFFBOARD"
+        assert _set_mode_ack(link, "LOITER").result == MAV.MAV_RESULT_ACCEPTED
         assert command(link, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
         time.sleep(1.5 / 4.0 + 0.1)  # the one setpoint is now older than COM_OF_LOSS_T
         assert _set_mode_ack(link, "OFFBOARD").result == MAV.MAV_RESULT_TEMPORARILY_REJECTED

@@ -78,7 +78,8 @@ def _rate_hz(link, name, window_s):
 
 
 def test_set_message_interval_changes_measured_rate():
-    with sitl_with_gcs(speed=2.0) as (srv, link):
+    # the old single table (ATTITUDE 20 Hz); PX4's per-link tables: test_sim_px4_fidelity.py
+    with sitl_with_gcs(speed=2.0, link_rates="compat") as (srv, link):
         base = _rate_hz(link, "ATTITUDE", 1.0)
         assert 15.0 < base < 25.0
         ack = command(link, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ATTITUDE, 200_000)
