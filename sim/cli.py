@@ -169,8 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--link-rates",
         choices=("px4", "compat"),
-        default="px4",
-        help="px4: PX4's per-link stream tables; compat: the old single table",
+        default="compat",
+        help="px4: PX4's per-link stream tables; compat (for now the default): one table",
     )
     p.add_argument(
         "--param",

@@ -41,7 +41,7 @@ class SitlConfig:
     vehicle: str = "ideal"  # "ideal" (the paper's double integrator) or "px4"
     takeoff_floor: bool = False  # PX4: MIS_TAKEOFF_ALT is the minimum takeoff height
     rc_present: bool = False  # a valid RC: PX4's manual-mode failsafe fall-backs can run
-    link_rates: str = "px4"  # "px4": PX4's per-link tables; "compat": one table everywhere
+    link_rates: str = "compat"  # "px4": PX4's per-link tables; "compat": one table everywhere
     params: dict[str, float] = field(default_factory=dict)  # starting values by name
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     signing_key: bytes | None = None
