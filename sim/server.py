@@ -14,6 +14,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, TextIO
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -151,8 +152,8 @@ class SitlServer:
         except OSError:
             self._sock.close()
             raise
-        self._truth_file = None
-        self._truth_writer = None
+        self._truth_file: TextIO | None = None
+        self._truth_writer: Any = None  # a csv writer (its type is private to _csv)
         self._truth_k = 0  # index of the next truth row, at k / truth_hz vehicle seconds
         self._last_flush_wall = 0.0
         self._last_counters_wall = 0.0

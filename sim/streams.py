@@ -195,10 +195,10 @@ class MessageFactory:
                 lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(t_s * 1e6)
             )
         if msgid == mav2.MAVLINK_MSG_ID_VFR_HUD:
-            gs = float(np.linalg.norm(veh.vel_ned_mps[:2]))
+            ground_mps = float(np.linalg.norm(veh.vel_ned_mps[:2]))
             thr = 0 if not fc.armed else 50
             return m.vfr_hud_encode(
-                gs, gs, 0, thr, float(-veh.pos_ned_m[2]), float(-veh.vel_ned_mps[2])
+                ground_mps, ground_mps, 0, thr, float(-veh.pos_ned_m[2]), float(-veh.vel_ned_mps[2])
             )
         if msgid == mav2.MAVLINK_MSG_ID_BATTERY_STATUS:
             cells = [4050] * 4 + [65535] * 6

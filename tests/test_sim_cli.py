@@ -100,3 +100,27 @@ def test_cli_defaults_follow_px4_ports():
     bad = _start(["--signing-key", "1234"])
     out, err = bad.communicate(timeout=10)
     assert bad.returncode == 2 and "1234" not in out
+
+
+def test_cli_px4_fidelity_options():
+    args = build_parser().parse_args(
+        ["--vehicle", "px4", "--takeoff-floor", "--rc", "--gcs-target", "127.0.0.1:14551",
+         "--target", "127.0.0.1:14541", "--link-rates", "px4", "--param", "com_obl_rc_act=3",
+         "--speed-max", "2"]
+    )
+    cfg = config_from_args(args)
+    assert cfg.vehicle == "px4" and cfg.takeoff_floor and cfg.rc_present
+    assert cfg.link_rates == "px4"
+    assert cfg.params == {"COM_OBL_RC_ACT": 3.0, "MPC_XY_VEL_MAX": 2.0}
+    assert cfg.resolved_links() == [("onboard", [("127.0.0.1", 14541)]),
+                                    ("normal", [("127.0.0.1", 14551)])]
+    for bad, why in ((["--param", "NOPE=1"], "unknown parameter"),
+                     (["--param", "COM_OBL_RC_ACT=9"], "expected an integer in [0, 7]"),
+                     (["--param", "COM_OBL_RC_ACT=2.5"], "integer"),
+                     (["--param", "MPC_XY_P"], "NAME=NUMBER"),
+                     (["--vehicle", "real"], "invalid choice")):
+        proc = _start(["--listen", "0", "--duration", "1", *bad])
+        out, err = proc.communicate(timeout=10)
+        assert proc.returncode == 2 and why in err, (bad, err)
+        assert "Traceback" not in err
+        assert err.strip().splitlines()[-1].startswith("sitl: error:")
