@@ -276,7 +276,9 @@ class FlightController:
             if age_s > self.params["GUID_TIMEOUT"]:
                 if not self._sp_timed_out:
                     self._sp_timed_out = True
-                    self._emit("guided: velocity target timed out, stopping", 4)
+                    self._emit(
+                        "guided: velocity target timed out, stopping", mav2.MAV_SEVERITY_WARNING
+                    )
                     self._enter_hold()
                 return self._hold_accel(dt_s)
         return self.ctl.track(sp, veh, dt_s, False)

@@ -250,9 +250,7 @@ def _start_params(args: argparse.Namespace) -> dict[str, float]:
         spec = specs.get(name)
         if spec is None:
             raise ParamArgError(f"--param {name}: unknown parameter")
-        if not spec.min_value <= value <= spec.max_value or (
-            spec.integer and value != int(value)
-        ):
+        if not spec.min_value <= value <= spec.max_value or (spec.integer and value != int(value)):
             kind = "an integer " if spec.integer else ""
             raise ParamArgError(
                 f"--param {name}={value:g}: expected {kind}in [{spec.min_value:g}, "

@@ -64,12 +64,16 @@ class Commander:
         floor_m = fc.params["MIS_TAKEOFF_ALT"]
         if not math.isfinite(alt):
             if self.takeoff_floor:
-                fc.announce(f"Using minimum takeoff altitude: {floor_m:.2f} m", 6)
+                fc.announce(
+                    f"Using minimum takeoff altitude: {floor_m:.2f} m", mav2.MAV_SEVERITY_INFO
+                )
             return floor_m
         height = alt - self.home_alt_m if fc.persona.takeoff_alt_is_amsl else alt
         if self.takeoff_floor and height < floor_m:
             if height < floor_m - 0.1:
-                fc.announce(f"Using minimum takeoff altitude: {floor_m:.2f} m", 2)
+                fc.announce(
+                    f"Using minimum takeoff altitude: {floor_m:.2f} m", mav2.MAV_SEVERITY_CRITICAL
+                )
             height = floor_m
         return height
 

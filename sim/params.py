@@ -27,8 +27,7 @@ class ParamSpec:
 
 SPECS: tuple[ParamSpec, ...] = (
     # limits (mc_pos_control): MPC_ACC_HOR acts in auto modes only on PX4 (min 2 m/s^2)
-    ParamSpec("MPC_ACC_HOR", 1.0, 0.05, 20.0, "accel limit: ideal per axis; px4 auto modes",
-              3.0),
+    ParamSpec("MPC_ACC_HOR", 1.0, 0.05, 20.0, "accel limit: ideal per axis; px4 auto modes", 3.0),
     ParamSpec("MPC_XY_VEL_MAX", 1.0, 0.05, 20.0, "speed limit: ideal per axis; px4 norm", 12.0),
     ParamSpec("MPC_XY_CRUISE", 5.0, 0.05, 20.0, "auto-mode horizontal speed (px4), m/s"),
     ParamSpec("MPC_TILTMAX_AIR", 45.0, 20.0, 89.0, "tilt limit (px4): offboard a = g tan(t), deg"),
@@ -51,8 +50,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("MIS_TAKEOFF_ALT", 2.5, 0.0, 100.0, "takeoff height; the minimum with the floor on"),
     ParamSpec("RTL_RETURN_ALT", 60.0, 0.0, 150.0, "Return climbs to this height first, m"),
     ParamSpec("COM_OF_LOSS_T", 1.0, 0.1, 60.0, "offboard setpoint loss timeout, s"),
-    ParamSpec("COM_OBL_RC_ACT", 5.0, 0.0, 7.0, "offboard loss action (PX4 numbering)", 0.0,
-              integer=True),
+    ParamSpec(
+        "COM_OBL_RC_ACT", 5.0, 0.0, 7.0, "offboard loss action (PX4 numbering)", 0.0, integer=True
+    ),
     ParamSpec("COM_DISARM_LAND", 2.0, 0.0, 60.0, "auto-disarm delay after landing, s"),
     ParamSpec("GUID_TIMEOUT", 3.0, 0.1, 60.0, "ArduPilot GUIDED velocity target timeout, s"),
 )

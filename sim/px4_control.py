@@ -108,7 +108,8 @@ class Px4PositionController:
         vel_d = np.array([p["MPC_XY_VEL_D_ACC"], p["MPC_XY_VEL_D_ACC"], p["MPC_Z_VEL_D_ACC"]])
         return pos_p, vel_p, vel_i, vel_d
 
-    def _velocity_setpoint(self, sp: Setpoint, veh: VehicleModel, auto: bool) -> np.ndarray:
+    def velocity_setpoint(self, sp: Setpoint, veh: VehicleModel, auto: bool) -> np.ndarray:
+        """PositionControl::_positionControl: P on position + v_ff, limited (xy as a norm)."""
         lim = veh.limits
         pos_p = self._gains()[0]
         v_pos = np.where(sp.use_pos, (sp.pos_ned_m - veh.pos_ned_m) * pos_p, 0.0)
@@ -126,7 +127,7 @@ class Px4PositionController:
         lim = veh.limits
         _, vel_p, vel_i, vel_d = self._gains()
         has_v = sp.use_pos | sp.use_vel
-        v_sp = self._velocity_setpoint(sp, veh, auto)
+        v_sp = self.velocity_setpoint(sp, veh, auto)
         self._vel_int[2] = min(max(self._vel_int[2], -GRAVITY_MPS2), GRAVITY_MPS2)
         vel_err = np.where(has_v, v_sp - veh.vel_ned_mps, 0.0)
         acc_pid = vel_err * vel_p + self._vel_int - veh.acc_ned_mps2 * vel_d

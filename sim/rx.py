@@ -127,7 +127,9 @@ class RxHandler:
         if now - self._last_reject_text >= STATUSTEXT_PERIOD_S:
             self._last_reject_text = now
             rejected = sum(v for k, v in self.srv.counters.items() if k in self.REJECT_COUNTERS)
-            self.srv.statustext(f"rejected input ({what}), total {rejected}", 4)
+            self.srv.statustext(
+                f"rejected input ({what}), total {rejected}", mav2.MAV_SEVERITY_WARNING
+            )
 
     def _for_us(self, target_system: int, target_component: int | None = None) -> bool:
         ok = target_system in (0, SYSID) and (target_component in (None, 0, COMPID))
@@ -238,10 +240,10 @@ class RxHandler:
             return
         value = float(msg.param_value)
         if srv.params.set(name, value):
-            srv._on_fc_event(f"param {name}={value:g}", 6)
+            srv._on_fc_event(f"param {name}={value:g}", mav2.MAV_SEVERITY_INFO)
         else:
             srv.count("bad_param")
-            srv.statustext(f"param {name}: value rejected", 4)
+            srv.statustext(f"param {name}: value rejected", mav2.MAV_SEVERITY_WARNING)
         self._param_value(name, addr)  # echo the value in force, as PX4 does
 
     def _set_mode(self, msg, addr) -> None:

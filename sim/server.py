@@ -111,9 +111,7 @@ class SitlServer:
         self.vehicle: VehicleModel
         if px4_vehicle:
             self.vehicle = Px4Vehicle(config.start_ned_m, self.params)
-            controller: Px4PositionController | IdealController = Px4PositionController(
-                self.params
-            )
+            controller: Px4PositionController | IdealController = Px4PositionController(self.params)
         else:
             self.vehicle = VehicleModel(config.start_ned_m, self.params.limits)
             controller = IdealController()
@@ -287,7 +285,7 @@ class SitlServer:
             except OSError:
                 self.count("tx_errors")
 
-    def statustext(self, text: str, severity: int = 6) -> None:
+    def statustext(self, text: str, severity: int = mav2.MAV_SEVERITY_INFO) -> None:
         self.send(self._tx.statustext_encode(severity, text[:50].encode("ascii", "replace")))
 
     # ----- internals

@@ -182,7 +182,9 @@ class MessageFactory:
         if msgid == mav2.MAVLINK_MSG_ID_GPS_RAW_INT:
             lat, lon, alt = self._latlon(veh.pos_ned_m)
             gs = int(round(float(np.linalg.norm(veh.vel_ned_mps[:2])) * 100.0))
-            return m.gps_raw_int_encode(int(t_s * 1e6), 3, lat, lon, alt, 80, 120, gs, 0, 12)
+            return m.gps_raw_int_encode(
+                int(t_s * 1e6), mav2.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120, gs, 0, 12
+            )
         if msgid == mav2.MAVLINK_MSG_ID_SYS_STATUS:
             return m.sys_status_encode(
                 _SENSORS, _SENSORS, _SENSORS, 200, 16200, -1, 100, 0, 0, 0, 0, 0, 0

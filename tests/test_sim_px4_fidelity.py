@@ -192,16 +192,22 @@ def test_per_link_rates_and_set_message_interval_per_link():
 
 
 # ----- 3. limits (PositionControl.cpp): speed as a norm, acceleration by the tilt limit
-def test_diagonal_velocity_setpoint_is_limited_in_norm():
-    with sitl_with_gcs(speed=4.0, vehicle="px4", start_ned_m=(0, 0, -5),
+def test_diagonalvelocity_setpoint_is_limited_in_norm():
+    with sitl_with_gcs(speed=2.0, vehicle="px4", start_ned_m=(0, 0, -5),
                        params={"MPC_XY_VEL_MAX": 1.0}) as (srv, link):
         command(link, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         _setpoint(link, vel=(2.0, 2.0, 0.0))
         assert _mode_ack(link, "OFFBOARD").result == MAV.MAV_RESULT_ACCEPTED
-        _stream(link, 2.0, vel=(2.0, 2.0, 0.0))
+        _stream(link, 2.5, vel=(2.0, 2.0, 0.0))
+        assert srv.truth().mode == "OFFBOARD"
         v = srv.truth().vel_ned_mps
-        assert float(np.linalg.norm(v[:2])) == pytest.approx(1.0, abs=0.03)
+        # per axis it would be 1.41 m/s; PX4's velocity PID overshoots a step by ~10 % and
+        # its integrator bleeds that off over seconds (P/I = 4.5 s)
+        assert 0.97 <= float(np.linalg.norm(v[:2])) <= 1.12
         assert v[0] == pytest.approx(v[1], abs=0.03)  # direction kept: 0.71 each, not 1, 1
+        ctl = srv.fc.ctl
+        v_sp = ctl.velocity_setpoint(srv.fc.setpoint, srv.vehicle, auto=False)
+        assert float(np.linalg.norm(v_sp[:2])) == pytest.approx(1.0)
 
 
 def test_tilt_limits_horizontal_acceleration():
@@ -299,14 +305,14 @@ def test_offboard_without_stream_rejected_with_reason():
 
 
 def test_body_ned_velocity_and_force_free_acceleration_setpoints():
-    with sitl_with_gcs(speed=4.0, start_ned_m=(0, 0, -3)) as (srv, link):
+    with sitl_with_gcs(speed=2.0, start_ned_m=(0, 0, -3)) as (srv, link):
         command(link, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         _setpoint(link, vel=(0.5, 0, 0), frame=MAV.MAV_FRAME_BODY_NED)
         assert _mode_ack(link, "OFFBOARD").result == MAV.MAV_RESULT_ACCEPTED
-        _stream(link, 1.0, vel=(0.5, 0, 0), frame=MAV.MAV_FRAME_BODY_NED)
+        _stream(link, 1.5, vel=(0.5, 0, 0), frame=MAV.MAV_FRAME_BODY_NED)
         assert srv.truth().vel_ned_mps[0] == pytest.approx(0.5, abs=0.02)  # yaw 0: body = NED
-        _stream(link, 0.5, mask=ACC_MASK, acc=(0.0, 0.4, 0.0))
-        assert srv.truth().vel_ned_mps[1] > 0.3
+        _stream(link, 1.0, mask=ACC_MASK, acc=(0.0, 0.4, 0.0))
+        assert srv.truth().mode == "OFFBOARD" and srv.truth().vel_ned_mps[1] > 0.6
         assert srv.counters.get("bad_setpoint", 0) == 0
 
 
