@@ -15,13 +15,13 @@ without a live stream; OFFBOARD may be entered disarmed when the stream is live
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from . import persona as P
 from .failsafe import offboard_loss_action
+from .modes import AutoModes, Controller
 from .params import Params
 from .tracking import Setpoint
 from .vehicle import VehicleModel
@@ -37,21 +37,8 @@ LANDED_TAKEOFF = mav2.MAV_LANDED_STATE_TAKEOFF
 LANDED_LANDING = mav2.MAV_LANDED_STATE_LANDING
 
 GRAVITY_MPS2 = 9.80665
-REST_SPEED_MPS = 0.02
 LANDED_SPEED_MPS = 0.1
-TAKEOFF_TOL_M = 0.1
-RTL_TOL_M = 0.2
 NO_ARMING = (P.LAND, P.RTL)  # PX4 mode_req_prevent_arming
-
-
-class Controller(Protocol):
-    def reset(self) -> None: ...
-
-    def track(
-        self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False
-    ) -> np.ndarray: ...
-
-    def brake(self, veh: VehicleModel, dt_s: float) -> np.ndarray: ...
 
 
 class FlightController:
@@ -76,10 +63,7 @@ class FlightController:
         self.mode = persona.mode(persona.initial_mode)
         self.setpoint: Setpoint | None = None
         self.setpoint_t_s = -1.0e9
-        self._hold: Setpoint | None = None
-        self._braking = False
-        self._takeoff_d_m = 0.0
-        self._rtl_d_m = 0.0
+        self.auto = AutoModes(vehicle, params, controller)
         self._airborne_since_arm = not vehicle.on_ground
         self._landed_t_s: float | None = None
         self._sp_timed_out = False
@@ -128,7 +112,7 @@ class FlightController:
         self.ctl.reset()
         self._emit("armed", mav2.MAV_SEVERITY_INFO)
         if self.mode.behaviour == P.HOLD:
-            self._enter_hold()
+            self.auto.start_hold()
         return MAV_RESULT_ACCEPTED
 
     def disarm(self, t_s: float, force: bool = False, reason: str = "") -> int:
@@ -150,7 +134,7 @@ class FlightController:
         if mode.behaviour == P.OFFBOARD:
             self._sp_timed_out = False
             if not self.persona.offboard_needs_stream and self.setpoint is None:
-                self._enter_hold()
+                self.auto.start_hold()
         return MAV_RESULT_ACCEPTED
 
     def takeoff(self, t_s: float, height_m: float) -> int:
@@ -160,11 +144,9 @@ class FlightController:
         if need is not None and self.mode.name != need:
             self._emit(f"takeoff denied: not in {need}", mav2.MAV_SEVERITY_WARNING)
             return MAV_RESULT_DENIED
-        self._takeoff_d_m = -abs(height_m)
-        self._hold = Setpoint.hold(np.array([*self.vehicle.pos_ned_m[:2], self._takeoff_d_m]))
-        self._braking = False
+        target = self.auto.start_takeoff(height_m)
         if self.persona.takeoff_mode == self.persona.offboard_mode:
-            self.setpoint = self._hold  # ArduPilot: a position target in GUIDED
+            self.setpoint = target  # ArduPilot: a position target in GUIDED
             self.setpoint_t_s = t_s
         self._switch(self.persona.mode(self.persona.takeoff_mode))
         return MAV_RESULT_ACCEPTED
@@ -187,35 +169,8 @@ class FlightController:
         if mode == self.mode:
             return
         self.mode = mode
-        pos = self.vehicle.pos_ned_m
-        if mode.behaviour == P.HOLD:
-            self._enter_hold()
-        elif mode.behaviour == P.LAND:
-            self._hold = Setpoint.hold(np.array([*pos[:2], 0.0]))
-        elif mode.behaviour == P.RTL:
-            # PX4 rtl: climb to RTL_RETURN_ALT first (never descend), then fly home and land
-            self._rtl_d_m = min(float(pos[2]), -self.params["RTL_RETURN_ALT"])
-        elif mode.behaviour == P.ALTCTL:
-            self._hold = Setpoint.hold(pos.copy())
+        self.auto.enter(mode.behaviour)
         self._emit(f"mode {mode.name}", mav2.MAV_SEVERITY_INFO)
-
-    def _enter_hold(self) -> None:
-        self._braking = True
-        self._hold = None
-
-    def _track(self, sp: Setpoint, dt_s: float, auto: bool = True) -> np.ndarray:
-        return self.ctl.track(sp, self.vehicle, dt_s, auto)
-
-    def _hold_accel(self, dt_s: float) -> np.ndarray:
-        veh = self.vehicle
-        if self._braking:
-            if float(np.max(np.abs(veh.vel_ned_mps))) > REST_SPEED_MPS:
-                return self.ctl.brake(veh, dt_s)
-            self._braking = False
-            self._hold = Setpoint.hold(veh.pos_ned_m.copy())
-        if self._hold is None:
-            self._hold = Setpoint.hold(veh.pos_ned_m.copy())
-        return self._track(self._hold, dt_s)
 
     def update(self, t_s: float, dt_s: float) -> np.ndarray:
         """Commanded acceleration for the next physics step; runs timers and failsafes."""
@@ -225,44 +180,26 @@ class FlightController:
             self.falling = self.falling and not veh.on_ground
             return np.array([0.0, 0.0, GRAVITY_MPS2]) if self.falling else np.zeros(3)
         b = self.mode.behaviour
+        auto = self.auto
         if b == P.OFFBOARD:
             return self._offboard_accel(t_s, dt_s)
         if b == P.TAKEOFF:
-            if (
-                abs(veh.pos_ned_m[2] - self._takeoff_d_m) < TAKEOFF_TOL_M
-                and abs(veh.vel_ned_mps[2]) < 0.1
-            ):
-                self._emit("takeoff complete", mav2.MAV_SEVERITY_INFO)
-                self._switch(self.persona.mode(self.persona.hold_mode))
-                return self._hold_accel(dt_s)
-            assert self._hold is not None
-            return self._track(self._hold, dt_s)
+            if not auto.takeoff_done():
+                return auto.takeoff_accel(dt_s)
+            self._emit("takeoff complete", mav2.MAV_SEVERITY_INFO)
+            self._switch(self.persona.mode(self.persona.hold_mode))
+        elif b == P.RTL:
+            if not auto.rtl_home():
+                return auto.rtl_accel(dt_s)
+            self._switch(self.persona.mode(self.persona.land_mode))
+        b = self.mode.behaviour
         if b == P.LAND:
-            return self._land_accel(dt_s)
-        if b == P.RTL:
-            return self._rtl_accel(dt_s)
-        if b == P.ALTCTL and self._hold is not None:
-            z = np.zeros(3)
-            axes = np.array([False, False, True])
-            sp = Setpoint(self._hold.pos_ned_m, z, z, axes, np.zeros(3, bool), np.zeros(3, bool))
-            return self._track(sp, dt_s)
+            return auto.land_accel(dt_s)
+        if b == P.ALTCTL:
+            return auto.altctl_accel(dt_s)
         if b == P.STAB:
             return np.zeros(3)
-        return self._hold_accel(dt_s)
-
-    def _rtl_accel(self, dt_s: float) -> np.ndarray:
-        veh = self.vehicle
-        if veh.pos_ned_m[2] > self._rtl_d_m + RTL_TOL_M:  # still climbing: hold north/east
-            xy = veh.pos_ned_m[:2] if self._hold is None else self._hold.pos_ned_m[:2]
-            self._hold = Setpoint.hold(np.array([*xy, self._rtl_d_m]))
-            return self._track(self._hold, dt_s)
-        if (
-            float(np.linalg.norm(veh.pos_ned_m[:2])) < RTL_TOL_M
-            and float(np.linalg.norm(veh.vel_ned_mps)) < 0.1
-        ):
-            self._switch(self.persona.mode(self.persona.land_mode))
-            return self._land_accel(dt_s)
-        return self._track(Setpoint.hold(np.array([0.0, 0.0, self._rtl_d_m])), dt_s)
+        return auto.hold_accel(dt_s)
 
     def _offboard_accel(self, t_s: float, dt_s: float) -> np.ndarray:
         veh = self.vehicle
@@ -271,7 +208,7 @@ class FlightController:
             return self._offboard_lost(t_s, age_s, dt_s)
         sp = self.setpoint
         if sp is None:
-            return self._hold_accel(dt_s)
+            return self.auto.hold_accel(dt_s)
         if self.persona.velocity_target_timeout and not sp.has_position:
             if age_s > self.params["GUID_TIMEOUT"]:
                 if not self._sp_timed_out:
@@ -279,8 +216,8 @@ class FlightController:
                     self._emit(
                         "guided: velocity target timed out, stopping", mav2.MAV_SEVERITY_WARNING
                     )
-                    self._enter_hold()
-                return self._hold_accel(dt_s)
+                    self.auto.start_hold()
+                return self.auto.hold_accel(dt_s)
         return self.ctl.track(sp, veh, dt_s, False)
 
     def _offboard_lost(self, t_s: float, age_s: float, dt_s: float) -> np.ndarray:
@@ -297,20 +234,6 @@ class FlightController:
             return self.update(t_s, dt_s)
         self._switch(self.persona.mode(act.mode))
         return self.update(t_s, dt_s)
-
-    def _land_accel(self, dt_s: float) -> np.ndarray:
-        veh = self.vehicle
-        if self._hold is None:
-            self._hold = Setpoint.hold(np.array([*veh.pos_ned_m[:2], 0.0]))
-        sp = Setpoint(
-            self._hold.pos_ned_m,
-            np.array([0.0, 0.0, self.params["MPC_LAND_SPEED"]]),
-            np.zeros(3),
-            np.array([True, True, False]),
-            np.array([False, False, True]),
-            np.zeros(3, bool),
-        )
-        return self._track(sp, dt_s)
 
     def _update_landed(self, t_s: float) -> None:
         veh = self.vehicle
