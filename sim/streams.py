@@ -24,6 +24,7 @@ GRAVITY_MPS2 = 9.80665
 ONBOARD = "onboard"
 NORMAL = "normal"
 COMPAT = "compat"  # the single table this SITL used before per-link modes (--link-rates)
+CATCH_UP_BEATS = 4  # a stream later than this many intervals skips ahead instead
 GPS_RATE_HZ = 10.0  # PX4 streams GPS_RAW_INT "unlimited" on onboard: every GPS sample
 
 # PX4 mavlink_main.cpp configure_streams_to_default(), for the messages this SITL builds
@@ -123,8 +124,10 @@ class StreamSchedule:
             if t_s >= nxt:
                 out.append(mid)
                 iv = self._interval_s[mid]
-                # keep the phase; skip ahead rather than burst after a stall
-                self._next_s[mid] = nxt + iv if t_s - nxt < iv else t_s + iv
+                # keep the phase, catching up a few late beats one per call (a loaded
+                # machine wakes the loop late); skip ahead rather than burst after a stall
+                late = t_s - nxt < CATCH_UP_BEATS * iv
+                self._next_s[mid] = nxt + iv if late else t_s + iv
         return out
 
 
