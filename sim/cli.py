@@ -149,6 +149,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="ideal: the paper's double integrator; px4: PX4's position controller + tilt lag",
     )
     p.add_argument(
+        "--px4-defaults",
+        action="store_true",
+        help="every PX4 default at once: --vehicle px4 --takeoff-floor --link-rates px4",
+    )
+    p.add_argument(
         "--takeoff-floor",
         action="store_true",
         help="PX4: MIS_TAKEOFF_ALT is the minimum NAV_TAKEOFF height (off: any height)",
@@ -278,10 +283,10 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         gcs_targets=args.gcs_target,
         listen_port=args.listen,
         bind_host=args.bind,
-        vehicle=args.vehicle,
-        takeoff_floor=args.takeoff_floor,
+        vehicle="px4" if args.px4_defaults else args.vehicle,
+        takeoff_floor=args.takeoff_floor or args.px4_defaults,
         rc_present=args.rc,
-        link_rates=args.link_rates,
+        link_rates="px4" if args.px4_defaults else args.link_rates,
         params=_start_params(args),
         disturbances=dist,
         signing_key=_load_key(args),

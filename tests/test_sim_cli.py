@@ -114,6 +114,10 @@ def test_cli_px4_fidelity_options():
     assert cfg.params == {"COM_OBL_RC_ACT": 3.0, "MPC_XY_VEL_MAX": 2.0}
     assert cfg.resolved_links() == [("onboard", [("127.0.0.1", 14541)]),
                                     ("normal", [("127.0.0.1", 14551)])]
+    cfg = config_from_args(build_parser().parse_args(["--px4-defaults"]))
+    assert (cfg.vehicle, cfg.takeoff_floor, cfg.link_rates) == ("px4", True, "px4")
+    cfg = config_from_args(build_parser().parse_args([]))
+    assert (cfg.vehicle, cfg.takeoff_floor, cfg.link_rates) == ("ideal", False, "compat")
     for bad, why in ((["--param", "NOPE=1"], "unknown parameter"),
                      (["--param", "COM_OBL_RC_ACT=9"], "expected an integer in [0, 7]"),
                      (["--param", "COM_OBL_RC_ACT=2.5"], "integer"),
