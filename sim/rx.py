@@ -22,6 +22,7 @@ SYSID = 1
 COMPID = 1
 UNSIGNED_OK = (mav2.MAVLINK_MSG_ID_HEARTBEAT, mav2.MAVLINK_MSG_ID_RADIO_STATUS)
 STATUSTEXT_PERIOD_S = 5.0
+# MAVLink FTP payload codes (mavlink.io/en/services/ftp.html; not in the dialect)
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
 
@@ -126,7 +127,9 @@ class RxHandler:
         if now - self._last_reject_text >= STATUSTEXT_PERIOD_S:
             self._last_reject_text = now
             rejected = sum(v for k, v in self.srv.counters.items() if k in self.REJECT_COUNTERS)
-            self.srv.statustext(f"rejected input ({what}), total {rejected}", 4)
+            self.srv.statustext(
+                f"rejected input ({what}), total {rejected}", mav2.MAV_SEVERITY_WARNING
+            )
 
     def _for_us(self, target_system: int, target_component: int | None = None) -> bool:
         ok = target_system in (0, SYSID) and (target_component in (None, 0, COMPID))
@@ -160,7 +163,9 @@ class RxHandler:
             msg.param6,
             msg.param7,
         )
-        outcome = self.srv.commander.handle(msg.command, params, self.srv.time_s)
+        outcome = self.srv.commander.handle(
+            msg.command, params, self.srv.time_s, self.srv.link_for(addr).schedule
+        )
         self._ack(msg, msg.command, outcome, addr)
 
     def _command_int(self, msg, addr) -> None:
@@ -168,7 +173,9 @@ class RxHandler:
             return
         self.srv.count("commands")
         params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
-        outcome = self.srv.commander.handle(msg.command, params, self.srv.time_s)
+        outcome = self.srv.commander.handle(
+            msg.command, params, self.srv.time_s, self.srv.link_for(addr).schedule
+        )
         self._ack(msg, msg.command, outcome, addr)
 
     def _setpoint(self, msg, addr) -> None:
@@ -233,10 +240,10 @@ class RxHandler:
             return
         value = float(msg.param_value)
         if srv.params.set(name, value):
-            srv._on_fc_event(f"param {name}={value:g}", 6)
+            srv._on_fc_event(f"param {name}={value:g}", mav2.MAV_SEVERITY_INFO)
         else:
             srv.count("bad_param")
-            srv.statustext(f"param {name}: value rejected", 4)
+            srv.statustext(f"param {name}: value rejected", mav2.MAV_SEVERITY_WARNING)
         self._param_value(name, addr)  # echo the value in force, as PX4 does
 
     def _set_mode(self, msg, addr) -> None:
@@ -244,7 +251,7 @@ class RxHandler:
             return
         fc = self.srv.fc
         mode = fc.persona.mode_from_custom(msg.custom_mode)
-        result = 3 if mode is None else fc.set_mode(mode, self.srv.time_s)
+        result = mav2.MAV_RESULT_UNSUPPORTED if mode is None else fc.set_mode(mode, self.srv.time_s)
         self._ack(msg, mav2.MAVLINK_MSG_ID_SET_MODE, CommandOutcome(result), addr)
 
     def _timesync(self, msg, addr) -> None:
