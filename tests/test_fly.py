@@ -7,6 +7,7 @@ through its own module (`ras_mav.cli.fly`) in a child process, exactly as a user
 from __future__ import annotations
 
 import base64
+import json
 import os
 import signal
 import subprocess
@@ -114,6 +115,15 @@ def test_fly_sitl_paper_mission(tmp_path):
     assert any(p == "land" for _, p, _ in log.phases)
     assert len(log.topic(S.FIELD)[0]["entities"]) == 5
     assert any(entry["name"] == "vehicle" for entry in log.logs)  # STATUSTEXT kept
+    # one flown verdict: `ras-mav analyze` on this log says what the log's flown check says
+    a = subprocess.run([sys.executable, "-m", "ras_mav", "analyze", str(log_path), "--json"],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert a.returncode == 0, a.stderr
+    spec = json.loads(a.stdout)["spec"]
+    assert spec["ok"] == flown[0]["ok"] and spec["required"] == flown[0]["required"]
+    assert spec["checks"] == flown[0]["checks"]
+    for key in ("samples", "t0_vehicle_s", "end_vehicle_s", "step_s", "min_clearance"):
+        assert spec[key] == pytest.approx(flown[0][key]), key
 
 
 def test_fly_sitl_with_wind_closes_the_loop(tmp_path):
@@ -279,6 +289,7 @@ def _free_port() -> int:
 
 def test_raw_frames_are_base64_of_wire_bytes(tmp_path):
     """the /mavlink/tx raw field is exactly the packed bytes (base64)."""
+    from ras_mav.link.heartbeat import send_heartbeat
     from ras_mav.link.transport import open_link
     from ras_mav.record import Recorder
 
@@ -286,7 +297,7 @@ def test_raw_frames_are_base64_of_wire_bytes(tmp_path):
     path = tmp_path / "t.mcap"
     with Recorder(path) as rec:
         link = open_link(f"udpout:127.0.0.1:{port}", tap=rec.frame)
-        sent = link.send(link.mav.heartbeat_encode(18, 8, 0, 0, 4))
+        sent = send_heartbeat(link)
         link.close()
     log = open_flight(path)
     raw = log.topic(S.MAVLINK_TX)[0]["raw_b64"]

@@ -12,18 +12,17 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ras_mav.analyze.session import RecordedSession, _sleep_until
+from ras_mav.analyze.session import RecordedSession
 from ras_mav.analyze.spec import Track, interp_track, mission_of, timing_of, track_of
+from ras_mav.clock import WALL, Clock
 from ras_mav.errors import LogFormatError, UsageError
-from ras_mav.record import FlightLog, Recorder, open_flight
-from ras_mav.record import schemas as S
+from ras_mav.record import FlightLog, Recorder, schemas
 from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
 
 # Two flights of the same stream on the same seeded SITL differ by host scheduling jitter
@@ -65,7 +64,7 @@ class Deviation:
 
 
 def replay(src: FlightLog, url: str, out: Path, speed: float = 1.0,
-           meta: dict[str, str] | None = None) -> ReplayResult:
+           meta: dict[str, str] | None = None, clock: Clock = WALL) -> ReplayResult:
     """Re-send src's tx frames to `url` with their timing / speed; record to `out`."""
     if not (math.isfinite(speed) and speed > 0):
         raise UsageError("--speed", "a positive number", speed)
@@ -85,38 +84,39 @@ def replay(src: FlightLog, url: str, out: Path, speed: float = 1.0,
                              "source": src.path.name, "speed": f"{speed:g}"})
         rec.metadata("replay", {"source": str(src.path), "speed": f"{speed:g}",
                                 **(meta or {})})
-        session = RecordedSession(url, rec)
+        session = RecordedSession(url, rec, clock)
         try:
             session.wait_heartbeat()
-            start = time.monotonic_ns()
+            start = clock.monotonic_ns()
             p = 0
             n_sp = 0
-            for i, f in enumerate(tx):
+            for f in tx:
                 due = start + (f.t_mono_ns - t_first) / speed
                 while p < len(phases) and phases[p][0] <= f.t_mono_ns:
                     t_p = int(start + (phases[p][0] - t_first) / speed)
-                    rec.message(S.PHASE, {"t_mono_ns": t_p, "phase": phases[p][1],
-                                          "detail": phases[p][2]}, t_p)
+                    rec.message(schemas.PHASE, {"t_mono_ns": t_p, "phase": phases[p][1],
+                                                "detail": phases[p][2]}, t_p)
                     p += 1
-                _sleep_until(due / 1e9)
-                frame = session.send_raw(f.raw, i)
+                clock.sleep_until(due / 1e9)
+                frame = session.send_raw(f.raw)
                 k = by_tx.get(f.index)
                 if k is not None:
-                    _log_setpoint(rec, src, k, frame.t_mono_ns, i)
+                    _log_setpoint(rec, src, k, frame.t_mono_ns, frame.index)
                     n_sp += 1
-            _sleep_until(time.monotonic() + _TAIL_S)
+            clock.sleep_until(clock.monotonic_s() + _TAIL_S)
             for t_p0, name, detail in phases[p:]:
                 t_p = int(start + (t_p0 - t_first) / speed)
-                rec.message(S.PHASE, {"t_mono_ns": t_p, "phase": name, "detail": detail}, t_p)
+                rec.message(schemas.PHASE, {"t_mono_ns": t_p, "phase": name, "detail": detail},
+                            t_p)
         finally:
             session.close()
-        wall = (time.monotonic_ns() - start) / 1e9
+        wall = (clock.monotonic_ns() - start) / 1e9
     return ReplayResult(out, len(tx), n_sp, wall)
 
 
 def _log_setpoint(rec: Recorder, src: FlightLog, k: int, t_mono_ns: int, tx_index: int) -> None:
     sp = src.setpoints
-    rec.message(S.SETPOINT, {
+    rec.message(schemas.SETPOINT, {
         "index": k, "phase": sp.phase[k], "t_s": float(sp.t_s[k]), "t_mono_ns": t_mono_ns,
         "tx_index": tx_index, "pos_ned_m": sp.pos_ned_m[k], "vel_ned_mps": sp.vel_ned_mps[k],
         "acc_ned_mps2": sp.acc_ned_mps2[k], "feedback_ned_m": sp.feedback_ned_m[k],
@@ -163,6 +163,3 @@ def deviation(a: FlightLog, b: FlightLog, tolerance_m: float = REPLAY_TOL_M) -> 
 def _at(track: Track, t_vehicle_s: np.ndarray) -> np.ndarray:
     return interp_track(track, t_vehicle_s)[0]
 
-
-def load(path: str | Path) -> FlightLog:
-    return open_flight(path)

@@ -1,12 +1,13 @@
-"""The spec verdict on the flown track: telemetry resampled at tau, checked by verify.py.
+"""The spec verdict on the flown track: the one flown verdict (flight/verdict.py) on a log.
 
 Clocks: a flight log has three. States carry the vehicle's clock (time_boot_ms, `t_s`) and
 the ground's receive time (`t_mono_ns`); setpoints carry the stream's own time (`t_s`, 0 at
 the first streamed setpoint) and the ground's send time. A straight-line fit of vehicle time
 against ground time (its slope is the SITL speed factor) puts all three on the vehicle's
-clock, which is the one the dynamics run on. The flown track is judged from the stream's
-t_s = 0 to the last setpoint sent before landing, every tau times the compiler's stretch,
-with velocities as flown (see compiler.ned_track_to_field).
+clock, which is the one the dynamics run on. A log written by `fly` records the window its
+verdict judged (in /check/results); analyze judges that same window with the same
+function, so the two agree by construction. Without it (older logs, scripted sessions),
+the window runs from the stream's t_s = 0 to the last setpoint sent before landing.
 """
 
 from __future__ import annotations
@@ -19,20 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from ras_mav.compiler import ned_track_to_field
 from ras_mav.errors import LogFormatError, RasMavError
+from ras_mav.flight import verdict as flown
 from ras_mav.mission import Mission, parse_mission
 from ras_mav.record import FlightLog
 from ras_mav.record import schemas as S
-from ras_mav.verify import Verdict, check_trajectory
+from ras_mav.verify import Verdict
 
-# Slack on the flown track's bounds (field units, per second or per s²): telemetry is noisy
-# and the input is a difference of two measured velocities, so a flown |u| of 1.04 is not a
-# violation of u_max = 1 that the vehicle committed. Positions (domain, avoid, reach) get
-# no slack; rest at the end is |v| <= FLOWN_REST_TOL. The same numbers as the executive's
-# own verdict at the end of `fly`, so the two agree on the same track.
-FLOWN_BOUND_TOL = 0.05
-FLOWN_REST_TOL = 0.05
 LAND_PHASES = ("land", "landing", "disarm")
 
 
@@ -147,20 +141,34 @@ def timing_of(log: FlightLog, track: Track) -> Timing:
     if not len(sp.t_s):
         raise LogFormatError(f"{log.path}: no setpoints recovered: nothing to check")
     clock = fit_clock(track)
+    meta = _setpoint_meta(log)
+    stretch = float(meta.get("stretch", 1.0))
+    rate = float(meta["rate_hz"]) if "rate_hz" in meta else None
+    recorded = recorded_window(log)
+    if recorded is not None:
+        return Timing(clock, recorded.t0_vehicle_s, recorded.end_vehicle_s, stretch,
+                      rate or _median_rate(sp.t_s[stream_mask(sp.phase)]))
     sent_v = clock.vehicle_s(sp.t_mono_ns)
     streamed = stream_mask(sp.phase)
     lead = sent_v[streamed] - sp.t_s[streamed]
     t0 = float(np.percentile(lead, 5))  # on-time sends; late ones only lift the lead
     flying = np.array([p not in LAND_PHASES for p in sp.phase])
     end = float(sent_v[flying].max()) if flying.any() else float(sent_v.max())
-    meta = _setpoint_meta(log)
-    stretch = float(meta.get("stretch", 1.0))
-    if "rate_hz" in meta:
-        rate = float(meta["rate_hz"])
-    else:
-        d = np.diff(sp.t_s[streamed])
-        rate = 1.0 / float(np.median(d)) if len(d) and np.median(d) > 0 else 50.0
-    return Timing(clock, t0, min(end, float(track.t_s.max())), stretch, rate)
+    return Timing(clock, t0, min(end, float(track.t_s.max())), stretch,
+                  rate or _median_rate(sp.t_s[streamed]))
+
+
+def _median_rate(t_s: np.ndarray) -> float:
+    d = np.diff(t_s)
+    return 1.0 / float(np.median(d)) if len(d) and np.median(d) > 0 else 50.0
+
+
+def recorded_window(log: FlightLog) -> flown.FlownWindow | None:
+    """The window `fly` judged, from the log's flown /check/results (None if absent)."""
+    for check in log.checks:
+        if check.get("kind") == "flown":
+            return flown.FlownWindow.from_extra(check)
+    return None
 
 
 def _setpoint_meta(log: FlightLog) -> dict[str, Any]:
@@ -183,33 +191,23 @@ def stream_mask(phases: list[str]) -> np.ndarray:
 
 def interp_track(track: Track, t_vehicle_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Track position and velocity (M, 3) at vehicle times, linear between samples."""
-    order = np.argsort(track.t_s, kind="stable")
-    t = track.t_s[order]
-    pos = np.column_stack([np.interp(t_vehicle_s, t, track.pos_ned_m[order, i])
-                           for i in range(3)])
-    vel = np.column_stack([np.interp(t_vehicle_s, t, track.vel_ned_mps[order, i])
-                           for i in range(3)])
-    return pos, vel
+    return flown.interp_track(track.t_s, track.pos_ned_m, track.vel_ned_mps, t_vehicle_s)
 
 
 def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) -> SpecResult:
     """Resample the track at tau from the stream's start and check every part of the spec."""
     prob = mission.problem
-    tau = prob.dynamics.tau_s
-    step_v = tau * timing.stretch
+    window = recorded_window(log) or flown.FlownWindow(
+        timing.t0_vehicle_s, timing.end_vehicle_s, prob.dynamics.tau_s * timing.stretch)
+    step_v = window.step_s
     notes: list[str] = []
     first_v = max(timing.t0_vehicle_s, float(track.t_s.min()))
     if first_v > timing.t0_vehicle_s + step_v:
         notes.append(f"telemetry starts {first_v - timing.t0_vehicle_s:.2f} s after the stream")
-    n = int(math.floor((timing.end_vehicle_s - timing.t0_vehicle_s) / step_v + 1e-9))
-    n = max(n, 0)
-    t_v = timing.t0_vehicle_s + np.arange(n + 1) * step_v
-    pos, vel = interp_track(track, t_v)
-    samples = ned_track_to_field(mission.frame, pos, vel)
-    verdict = check_trajectory(prob, samples, None, step_v, rest_tol=FLOWN_REST_TOL,
-                               bound_tol=FLOWN_BOUND_TOL)
-    verdict.extra["bound_tol"] = FLOWN_BOUND_TOL
-    sample_t = np.arange(n + 1) * tau * timing.stretch
+    judged = flown.flown_verdict(mission, track.t_s, track.pos_ned_m, track.vel_ned_mps,
+                                 window)
+    verdict, samples, sample_t = judged.verdict, judged.samples, judged.sample_t_s
+    pos, vel = judged.pos_ned_m, judged.vel_ned_mps
     # Per-box clearance on every telemetry sample in the window, plus the tau samples.
     in_win = (track.t_s >= timing.t0_vehicle_s) & (track.t_s <= timing.end_vehicle_s)
     dense_xy = np.vstack([mission.frame.from_ned(track.pos_ned_m[in_win]), samples[:, [0, 2]]])
@@ -236,9 +234,6 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
         fv_state = {"check": fv.name, "step": k, "t_s": float(sample_t[k]),
                     "x": [float(v) for v in x], "pos_ned_m": [float(v) for v in pos[k]],
                     "vel_ned_mps": [float(v) for v in vel[k]]}
-    for c in verdict.checks.values():
-        if c.first_step is not None and c.first_step < len(sample_t):
-            c.first_time_s = float(sample_t[c.first_step])
     if log.truncated:
         notes.append("log truncated: the track ends where the recovered data ends")
     return SpecResult(verdict, samples, sample_t, step_v, boxes, fv_state, notes)

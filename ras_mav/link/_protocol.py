@@ -1,7 +1,9 @@
 """The only module with MAVLink numbers: message ids, command ids, type_mask bits, modes.
 
 Everything else in ras-mav speaks in intents (arm, take off, stream setpoints) and names
-(OFFBOARD, GUIDED); this module maps them onto the wire.
+(OFFBOARD, GUIDED); this module maps them onto the wire. Every number comes from
+pymavlink's MAVLink 2 `common` dialect by name, except the autopilots' own custom-mode
+numbers, which no MAVLink dialect defines (their sources are named at the tables below).
 """
 
 from __future__ import annotations
@@ -12,59 +14,67 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 MAVLINK = mavlink2  # the dialect module: MAVLink 2, common message set, chosen explicitly
 
-# Identity of the ground side (MAV_COMP_ID_ONBOARD_COMPUTER, like an offboard companion).
+# Identity of the ground side (like an offboard companion computer).
 GCS_SYSID = 245
-GCS_COMPID = 191
+GCS_COMPID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER
 
-MAV_TYPE_GCS = 6
-MAV_TYPE_ONBOARD_CONTROLLER = 18
-MAV_AUTOPILOT_INVALID = 8
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_STATE_ACTIVE = 4
+MAV_TYPE_GCS = mavlink2.MAV_TYPE_GCS
+MAV_TYPE_ONBOARD_CONTROLLER = mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
+MAV_AUTOPILOT_INVALID = mavlink2.MAV_AUTOPILOT_INVALID
+MAV_AUTOPILOT_ARDUPILOTMEGA = mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA
+MAV_AUTOPILOT_PX4 = mavlink2.MAV_AUTOPILOT_PX4
+MAV_STATE_ACTIVE = mavlink2.MAV_STATE_ACTIVE
 
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
-MAV_FRAME_LOCAL_NED = 1
+MAV_FRAME_LOCAL_NED = mavlink2.MAV_FRAME_LOCAL_NED
 
 # Commands (MAV_CMD)
-CMD_NAV_LAND = 21
-CMD_NAV_TAKEOFF = 22
-CMD_DO_SET_MODE = 176
-CMD_COMPONENT_ARM_DISARM = 400
-CMD_SET_MESSAGE_INTERVAL = 511
-CMD_REQUEST_MESSAGE = 512
+CMD_NAV_LAND = mavlink2.MAV_CMD_NAV_LAND
+CMD_NAV_TAKEOFF = mavlink2.MAV_CMD_NAV_TAKEOFF
+CMD_DO_SET_MODE = mavlink2.MAV_CMD_DO_SET_MODE
+CMD_COMPONENT_ARM_DISARM = mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
+CMD_SET_MESSAGE_INTERVAL = mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
+CMD_REQUEST_MESSAGE = mavlink2.MAV_CMD_REQUEST_MESSAGE
 
-# MAV_RESULT
-RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
-                4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
-RESULT_ACCEPTED = 0
-RESULT_IN_PROGRESS = 5
+# MAV_RESULT names without their prefix ("ACCEPTED", "DENIED", ...)
+RESULT_NAMES = {value: entry.name.removeprefix("MAV_RESULT_")
+                for value, entry in mavlink2.enums["MAV_RESULT"].items()
+                if not entry.name.endswith("ENUM_END")}
+RESULT_NAMES.setdefault(6, "CANCELLED")  # MAV_RESULT_CANCELLED: newer than some dialects
+RESULT_ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
+RESULT_IN_PROGRESS = mavlink2.MAV_RESULT_IN_PROGRESS
 
 # MAV_LANDED_STATE
-LANDED_ON_GROUND = 1
-LANDED_IN_AIR = 2
+LANDED_ON_GROUND = mavlink2.MAV_LANDED_STATE_ON_GROUND
+LANDED_IN_AIR = mavlink2.MAV_LANDED_STATE_IN_AIR
 
 # SYS_STATUS sensor bits that preflight wants healthy
-SENSOR_GPS = 0x20
-SENSOR_PREARM_CHECK = 0x10000000
+SENSOR_GPS = mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+SENSOR_PREARM_CHECK = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 
-# SET_POSITION_TARGET_LOCAL_NED type_mask: a set bit means "ignore this field"
-IGNORE_PX, IGNORE_PY, IGNORE_PZ = 0x001, 0x002, 0x004
-IGNORE_VX, IGNORE_VY, IGNORE_VZ = 0x008, 0x010, 0x020
-IGNORE_AX, IGNORE_AY, IGNORE_AZ = 0x040, 0x080, 0x100
-FORCE_SET = 0x200
-IGNORE_YAW = 0x400
-IGNORE_YAW_RATE = 0x800
+# SET_POSITION_TARGET_LOCAL_NED type_mask (POSITION_TARGET_TYPEMASK): a set bit = "ignore"
+IGNORE_PX = mavlink2.POSITION_TARGET_TYPEMASK_X_IGNORE
+IGNORE_PY = mavlink2.POSITION_TARGET_TYPEMASK_Y_IGNORE
+IGNORE_PZ = mavlink2.POSITION_TARGET_TYPEMASK_Z_IGNORE
+IGNORE_VX = mavlink2.POSITION_TARGET_TYPEMASK_VX_IGNORE
+IGNORE_VY = mavlink2.POSITION_TARGET_TYPEMASK_VY_IGNORE
+IGNORE_VZ = mavlink2.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+IGNORE_AX = mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE
+IGNORE_AY = mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE
+IGNORE_AZ = mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+FORCE_SET = mavlink2.POSITION_TARGET_TYPEMASK_FORCE_SET
+IGNORE_YAW = mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+IGNORE_YAW_RATE = mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 IGNORE_POSITION = IGNORE_PX | IGNORE_PY | IGNORE_PZ
 IGNORE_VELOCITY = IGNORE_VX | IGNORE_VY | IGNORE_VZ
 IGNORE_ACCELERATION = IGNORE_AX | IGNORE_AY | IGNORE_AZ
 
 # Message ids the link watches by number (names are used elsewhere)
-MSG_HEARTBEAT = 0
-MSG_AUTOPILOT_VERSION = 148
-MSG_HOME_POSITION = 242
+MSG_HEARTBEAT = mavlink2.MAVLINK_MSG_ID_HEARTBEAT
+MSG_AUTOPILOT_VERSION = mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+MSG_HOME_POSITION = mavlink2.MAVLINK_MSG_ID_HOME_POSITION
 
 
 @dataclass(frozen=True)
@@ -101,6 +111,9 @@ class ModeMap:
         return float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)
 
 
+# PX4's custom modes: (main mode, sub mode) from PX4-Autopilot src/modules/commander/
+# px4_custom_mode.h (PX4_CUSTOM_MAIN_MODE_*, PX4_CUSTOM_SUB_MODE_AUTO_*), packed into
+# HEARTBEAT.custom_mode as main << 16 | sub << 24.
 PX4_MODES = ModeMap(
     autopilot=MAV_AUTOPILOT_PX4,
     modes={"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "READY": (4, 1),
@@ -108,6 +121,8 @@ PX4_MODES = ModeMap(
            "LAND": (4, 6), "OFFBOARD": (6, 0), "STABILIZED": (7, 0)},
     offboard="OFFBOARD", hold="LOITER", land="LAND",
 )
+# ArduPilot Copter's flight mode numbers (ArduCopter/mode.h, enum class Mode::Number),
+# which its HEARTBEAT carries as custom_mode.
 ARDUPILOT_MODES = ModeMap(
     autopilot=MAV_AUTOPILOT_ARDUPILOTMEGA,
     modes={"STABILIZE": (0, 0), "ALT_HOLD": (2, 0), "AUTO": (3, 0), "GUIDED": (4, 0),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from ras_mav.link import _protocol as P
@@ -21,6 +22,7 @@ class ActionResult:
 
     what: str
     result: str
+    seen_only: bool = False  # no ACK came, but telemetry showed the command's effect
 
     @property
     def ok(self) -> bool:
@@ -46,7 +48,7 @@ class Action:
             return ActionResult(what, "TIMEOUT")
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         for confirmation in range(self.retries):
-            msg = self.link.mav.command_long_encode(ident.sysid, ident.compid, cmd,
+            msg = self.link._mav.command_long_encode(ident.sysid, ident.compid, cmd,
                                                     confirmation, *p)
             ack = self.link.wait_for(
                 lambda f: f.name == "COMMAND_ACK" and f.msg.command == cmd
@@ -55,6 +57,17 @@ class Action:
                 return ActionResult(what, P.RESULT_NAMES.get(ack.msg.result,
                                                              f"RESULT_{ack.msg.result}"))
         return ActionResult(what, "TIMEOUT")
+
+    def confirm(self, r: ActionResult, seen: Callable[[Telemetry], bool],
+                timeout_s: float) -> ActionResult:
+        """A command whose every ACK was lost but whose effect telemetry shows within
+        timeout_s counts as accepted (measured: under 20 % loss the ACK of a takeoff and
+        both retries went missing while the vehicle was already climbing)."""
+        if r.ok or r.result != "TIMEOUT":
+            return r
+        if self.telemetry.wait(seen, timeout_s):
+            return ActionResult(r.what, "ACCEPTED", seen_only=True)
+        return r
 
     def arm(self) -> ActionResult:
         return self.command(P.CMD_COMPONENT_ARM_DISARM, 1.0, what="arm")
@@ -87,3 +100,6 @@ class Action:
 
     def request_message(self, msgid: int) -> ActionResult:
         return self.command(P.CMD_REQUEST_MESSAGE, float(msgid))
+
+    def request_home_position(self) -> ActionResult:
+        return self.request_message(P.MSG_HOME_POSITION)

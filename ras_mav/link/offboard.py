@@ -3,24 +3,25 @@
 One sender thread sends SET_POSITION_TARGET_LOCAL_NED without pause while the facade is
 active: a hold setpoint at `resend_hz` (vehicle time) between streams, and a stream's
 setpoints at their own times. Setpoint k of a stream is sent when the vehicle clock reads
-t0 + t_s[k], each time computed from the stream's start, so no error accumulates; a
-setpoint whose time has already passed by more than two periods is skipped (counted), never
-sent late in a burst. PX4's rule is kept here: OFFBOARD is entered only after priming.
+t0 + t_s[k]; link/schedule.py decides when (wait, send, or skip one already more than two
+periods late, counted), and every sleep runs on the link's Clock. PX4's rule is kept here:
+OFFBOARD is entered only after priming.
 """
 
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ras_mav.link import _protocol as P
+from ras_mav.link import schedule
 from ras_mav.link.action import Action, ActionResult
-from ras_mav.link.telemetry import Telemetry, VehicleClock
+from ras_mav.link.telemetry import Telemetry
 from ras_mav.link.transport import Link, MavFrame
+from ras_mav.link.vehicle_clock import VehicleClock
 from ras_mav.setpoints import DEFAULT_TYPE_MASK, SetpointStream
 
 
@@ -47,6 +48,7 @@ class Offboard:
                  on_sent: Callable[[Sent], None] | None = None, resend_hz: float = 20.0) -> None:
         self.link, self.telemetry, self.action = link, telemetry, action
         self.clock: VehicleClock = telemetry.clock
+        self.ground = link.clock
         self.on_sent = on_sent
         self.resend_hz = resend_hz
         self._lock = threading.Lock()
@@ -62,7 +64,6 @@ class Offboard:
         self.skipped = 0
         self.sent = 0
         self.send_mono_ns: list[int] = []  # send times of stream setpoints (for jitter)
-        self.primed_s = 0.0
 
     @property
     def active(self) -> bool:
@@ -83,10 +84,9 @@ class Offboard:
             self._thread = threading.Thread(target=self._run, name="ras-mav-offboard",
                                             daemon=True)
             self._thread.start()
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < min_s or self.sent < 5:
-            time.sleep(0.02)
-        self.primed_s = time.monotonic() - t0
+        t0 = self.ground.monotonic_s()
+        while self.ground.monotonic_s() - t0 < min_s or self.sent < 5:
+            self.ground.sleep(0.02)
 
     def start(self) -> ActionResult:
         """Switch to the offboard mode (OFFBOARD on PX4, GUIDED on ArduPilot); needs prime()."""
@@ -114,7 +114,7 @@ class Offboard:
             self._stream_done.clear()
 
     def wait_stream(self, timeout_s: float) -> bool:
-        return self._stream_done.wait(timeout_s)
+        return self.ground.wait(self._stream_done, timeout_s)
 
     def stop(self) -> None:
         """Stop sending (the autopilot will fail safe if still in offboard)."""
@@ -122,18 +122,20 @@ class Offboard:
         if self._thread is not None:
             self._thread.join(2.0)
 
-    # -- sender thread -------------------------------------------------------------------
-    def _send(self, index: int, phase: str, t_s: float, pos: np.ndarray, vel: np.ndarray,
-              acc: np.ndarray, fb: np.ndarray, type_mask: int) -> None:
+    def send_setpoint(self, index: int, phase: str, t_s: float, pos: np.ndarray,
+                      vel: np.ndarray, acc: np.ndarray, fb: np.ndarray,
+                      type_mask: int) -> Sent | None:
+        """Send one SET_POSITION_TARGET_LOCAL_NED (pos + fb, vel, acc) now, outside any
+        stream; None before the vehicle's identity is known."""
         ident = self.telemetry.identity
         if ident is None:
-            return
+            return None
         try:
             boot_ms = int(max(0.0, self.clock.now()) * 1000) & 0xFFFFFFFF
         except Exception:
             boot_ms = 0
         p = pos + fb
-        msg = self.link.mav.set_position_target_local_ned_encode(
+        msg = self.link._mav.set_position_target_local_ned_encode(
             boot_ms, ident.sysid, ident.compid, P.MAV_FRAME_LOCAL_NED, type_mask,
             float(p[0]), float(p[1]), float(p[2]), float(vel[0]), float(vel[1]),
             float(vel[2]), float(acc[0]), float(acc[1]), float(acc[2]), 0.0, 0.0)
@@ -141,12 +143,16 @@ class Offboard:
         self.sent += 1
         if index >= 0:
             self.send_mono_ns.append(frame.t_mono_ns)
+        sent = Sent(index, phase, t_s, frame, p, vel, acc, fb, type_mask)
         if self.on_sent is not None:
-            self.on_sent(Sent(index, phase, t_s, frame, p, vel, acc, fb, type_mask))
+            self.on_sent(sent)
+        return sent
 
+    # -- sender thread -------------------------------------------------------------------
     def _run(self) -> None:
         zero = np.zeros(3)
-        next_hold = time.monotonic()
+        ground = self.ground
+        next_hold = ground.monotonic_s()
         k = 0
         current: SetpointStream | None = None
         while not self._stop.is_set():
@@ -157,29 +163,27 @@ class Offboard:
             if s is not current:
                 current, k = s, 0
             if s is None:
-                now = time.monotonic()
+                now = ground.monotonic_s()
                 if now < next_hold:
-                    time.sleep(min(next_hold - now, 0.01))
+                    ground.sleep(min(next_hold - now, schedule.POLL_S))
                     continue
-                self._send(-1, hold_phase, 0.0, hold, zero, zero, zero, DEFAULT_TYPE_MASK)
+                self.send_setpoint(-1, hold_phase, 0.0, hold, zero, zero, zero, DEFAULT_TYPE_MASK)
                 next_hold = now + 1.0 / (self.resend_hz * self.clock.rate)
                 continue
-            period_s = 1.0 / s.rate_hz
-            due = self.clock.mono_at(t0 + s.t_s[k])
-            wait = due - time.monotonic()
-            if wait > 0:
-                time.sleep(min(wait, 0.01))
-                if wait > 0.01:
+            step = schedule.next_step(self.clock.mono_at(t0 + s.t_s[k]), ground.monotonic_s(),
+                                      self.clock.rate, 1.0 / s.rate_hz, k == len(s) - 1)
+            if step.action is schedule.Action.WAIT:
+                ground.sleep(step.sleep_s)
+                if not step.then_send:
                     continue
-            late_s = (time.monotonic() - due) * self.clock.rate
-            if late_s > 2 * period_s and k < len(s) - 1:
+            if step.action is schedule.Action.SKIP:
                 self.skipped += 1
                 k += 1
                 continue
             pos = s.pos_ned_m[k]
             fb = feedback(float(s.t_s[k]), pos) if feedback is not None else zero
-            self._send(k, phase, float(s.t_s[k]), pos, s.vel_ned_mps[k], s.acc_ned_mps2[k], fb,
-                       s.type_mask)
+            self.send_setpoint(k, phase, float(s.t_s[k]), pos, s.vel_ned_mps[k],
+                               s.acc_ned_mps2[k], fb, s.type_mask)
             k += 1
             if k >= len(s):
                 with self._lock:
@@ -187,5 +191,5 @@ class Offboard:
                         self._hold = s.pos_ned_m[-1] + fb
                         self._hold_phase = "stay"
                         self._stream = None
-                next_hold = time.monotonic()
+                next_hold = ground.monotonic_s()
                 self._stream_done.set()

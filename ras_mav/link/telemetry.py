@@ -1,15 +1,13 @@
 """Telemetry: the latest VehicleState, the vehicle's identity and clock, and waits on them.
 
 The vehicle's clock is what setpoints are scheduled on: LOCAL_POSITION_NED carries
-time_boot_ms, and the VehicleClock maps it to the ground's monotonic clock (rate = the
-speed factor, offset = the least-delayed sample of the recent ones).
+time_boot_ms, and the VehicleClock (link/vehicle_clock.py) maps it to the ground's
+monotonic clock. Waits run on the link's Clock.
 """
 
 from __future__ import annotations
 
 import threading
-import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -18,6 +16,9 @@ import numpy as np
 from ras_mav.errors import LinkError
 from ras_mav.link import _protocol as P
 from ras_mav.link.transport import Link, MavFrame
+from ras_mav.link.vehicle_clock import VehicleClock
+
+__all__ = ["Identity", "Telemetry", "VehicleClock", "VehicleState"]
 
 
 @dataclass(frozen=True)
@@ -52,51 +53,6 @@ class Identity:
         return P.persona_name(self.autopilot)
 
 
-class VehicleClock:
-    """vehicle_s ≈ offset + rate * mono_s; rate is the speed factor (given or estimated)."""
-
-    def __init__(self, rate: float | None = None) -> None:
-        self.given_rate = rate
-        self._samples: deque[tuple[float, float]] = deque(maxlen=400)
-        self._lock = threading.Lock()
-
-    def add(self, mono_s: float, vehicle_s: float) -> None:
-        with self._lock:
-            if self._samples and vehicle_s < self._samples[-1][1] - 1.0:
-                self._samples.clear()  # the vehicle rebooted
-            self._samples.append((mono_s, vehicle_s))
-
-    @property
-    def ready(self) -> bool:
-        return len(self._samples) >= 2
-
-    @property
-    def rate(self) -> float:
-        if self.given_rate:
-            return self.given_rate
-        with self._lock:
-            if len(self._samples) < 2:
-                return 1.0
-            (w0, v0), (w1, v1) = self._samples[0], self._samples[-1]
-        return (v1 - v0) / (w1 - w0) if w1 - w0 > 0.5 else 1.0
-
-    def offset(self) -> float:
-        rate = self.rate
-        with self._lock:
-            recent = list(self._samples)[-60:]
-        if not recent:
-            raise LinkError("no vehicle time yet (no LOCAL_POSITION_NED received)")
-        return max(v - rate * w for w, v in recent)
-
-    def now(self) -> float:
-        """The vehicle's time now, s."""
-        return self.offset() + self.rate * time.monotonic()
-
-    def mono_at(self, vehicle_s: float) -> float:
-        """The ground monotonic time (s) at which the vehicle's clock reads vehicle_s."""
-        return (vehicle_s - self.offset()) / self.rate
-
-
 @dataclass
 class _Latest:
     armed: bool = False
@@ -116,14 +72,13 @@ class Telemetry:
                  on_state: Callable[[VehicleState], None] | None = None,
                  on_statustext: Callable[[str, int], None] | None = None) -> None:
         self.link = link
-        self.clock = clock or VehicleClock()
+        self.clock = clock or VehicleClock(clock=link.clock)
         self.identity: Identity | None = None
         self.modes = P.PX4_MODES
         self._on_state = on_state
         self._on_text = on_statustext
         self._latest = _Latest()
         self._cond = threading.Condition()
-        self.last_heartbeat_mono_ns: int | None = None
         self._unsub = link.subscribe(self._on_frame)
 
     def close(self) -> None:
@@ -150,23 +105,25 @@ class Telemetry:
     def home_alt_m(self) -> float | None:
         return self._latest.home_alt_m
 
+    @property
+    def landed(self) -> bool:
+        """EXTENDED_SYS_STATE says on the ground (True until it says otherwise)."""
+        return self._latest.landed
+
     def param(self, name: str) -> float | None:
         return self._latest.params.get(name)
-
-    def heartbeat_age_s(self) -> float:
-        t = self.last_heartbeat_mono_ns
-        return float("inf") if t is None else (time.monotonic_ns() - t) / 1e9
 
     # -- waits ---------------------------------------------------------------------------
     def wait(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> bool:
         """Wait until predicate(self) holds (re-checked on every update); False on timeout."""
-        deadline = time.monotonic() + timeout_s
+        ground = self.link.clock
+        deadline = ground.monotonic_s() + timeout_s
         with self._cond:
             while not predicate(self):
-                left = deadline - time.monotonic()
+                left = deadline - ground.monotonic_s()
                 if left <= 0:
                     return False
-                self._cond.wait(min(left, 0.1))
+                ground.wait_cond(self._cond, min(left, 0.1))
         return True
 
     def wait_heartbeat(self, timeout_s: float) -> Identity:
@@ -182,11 +139,24 @@ class Telemetry:
         for _ in range(2):
             frame = self.link.wait_for(
                 lambda f: f.name == "PARAM_VALUE" and _param_id(f.msg.param_id) == name,
-                timeout_s, send=self.link.mav.param_request_read_encode(
+                timeout_s, send=self.link._mav.param_request_read_encode(
                     ident.sysid, ident.compid, name.encode("ascii"), -1))
             if frame is not None:
                 return float(frame.msg.param_value)
         return None
+
+    def request_limits(self) -> tuple[float, float] | None:
+        """The vehicle's horizontal (accel m/s², speed m/s) per-axis limits from its
+        parameters (PX4 MPC_ACC_HOR, MPC_XY_VEL_MAX; ArduPilot WPNAV_*, in cm), or None."""
+        ident = self.identity
+        autopilot = ident.autopilot if ident is not None else P.MAV_AUTOPILOT_PX4
+        accel_name, speed_name = P.LIMIT_PARAMS.get(autopilot,
+                                                    P.LIMIT_PARAMS[P.MAV_AUTOPILOT_PX4])
+        scale = P.LIMIT_PARAM_SCALE.get(autopilot, 1.0)
+        accel, speed = self.request_param(accel_name), self.request_param(speed_name)
+        if accel is None or speed is None:
+            return None
+        return accel * scale, speed * scale
 
     # -- reader thread -------------------------------------------------------------------
     def _on_frame(self, frame: MavFrame) -> None:
@@ -201,7 +171,6 @@ class Telemetry:
                 self.modes = P.mode_map(msg.autopilot)
             elif frame.sysid != self.identity.sysid:
                 return
-            self.last_heartbeat_mono_ns = frame.t_mono_ns
             latest.armed = bool(msg.base_mode & P.MAV_MODE_FLAG_SAFETY_ARMED)
             latest.custom_mode = msg.custom_mode
             latest.mode = self.modes.name_of(msg.custom_mode)

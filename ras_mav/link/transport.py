@@ -4,20 +4,22 @@ mavutil is used only as the byte transport (its URL forms: udpin:, udpout:, tcp:
 device[,baud]); packing and parsing use an explicit MAVLink 2 `common` dialect object, so no
 environment variable or module global decides the wire version. A reader thread parses
 incoming bytes; every frame in and out becomes a MavFrame handed to the `tap` (the
-recorder) and to subscribers. Send times are taken right after the bytes leave.
+recorder) and to subscribers. Send times are taken right after the bytes leave, on the
+injected Clock. The dialect object is private to `ras_mav.link`: the facades (action,
+offboard, telemetry, heartbeat) encode every message ras-mav sends.
 """
 
 from __future__ import annotations
 
 import contextlib
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink import mavutil
 
+from ras_mav.clock import WALL, Clock
 from ras_mav.errors import LinkError
 from ras_mav.link import _protocol as P
 from ras_mav.link.signing import enable_signing, key_id
@@ -57,8 +59,9 @@ class Link:
 
     def __init__(self, url: str, conn: Any, tap: Tap | None = None,
                  sysid: int = P.GCS_SYSID, compid: int = P.GCS_COMPID,
-                 signing_key: bytes | None = None) -> None:
+                 signing_key: bytes | None = None, clock: Clock = WALL) -> None:
         self.url = url
+        self.clock = clock
         self._conn = conn
         self._tap = tap
         self._mav = P.MAVLINK.MAVLink(None, sysid, compid)
@@ -90,11 +93,6 @@ class Link:
         self._thread.start()
 
     # -- sending -------------------------------------------------------------------------
-    @property
-    def mav(self) -> Any:
-        """The dialect object, for its `*_encode` methods."""
-        return self._mav
-
     def send(self, msg: Any) -> MavFrame:
         """Pack and send one message; returns its frame with the send time."""
         with self._send_lock:
@@ -102,7 +100,7 @@ class Link:
             self._mav.seq = (self._mav.seq + 1) % 256  # pack() does not advance it; send() does
             with self._conn_lock:
                 self._conn.write(buf)
-            t = time.monotonic_ns()
+            t = self.clock.monotonic_ns()
             hdr = msg.get_header()
             frame = MavFrame(t, "tx", buf, hdr.srcSystem, hdr.srcComponent, hdr.seq,
                              msg.get_msgId(), msg.get_type(), _signed(buf), True,
@@ -112,11 +110,27 @@ class Link:
         self._deliver(frame)
         return frame
 
-    def send_raw(self, buf: bytes) -> None:
-        """Write bytes as they are (a replay of recorded frames); the tap is not called."""
-        with self._send_lock, self._conn_lock:
-            self._conn.write(bytes(buf))
+    def send_raw(self, buf: bytes) -> MavFrame:
+        """Write bytes as they are (a replay of recorded frames); the tap gets them as a tx
+        frame (parsed where they parse, BAD_DATA where they do not)."""
+        buf = bytes(buf)
+        with self._send_lock:
+            with self._conn_lock:
+                self._conn.write(buf)
+            t = self.clock.monotonic_ns()
+            msg = _parse_one(buf)
+            if msg is None:
+                frame = MavFrame(t, "tx", buf, 0, 0, 0, -1, "BAD_DATA", False, False,
+                                 self._tx_index)
+            else:
+                h = msg.get_header()
+                frame = MavFrame(t, "tx", buf, h.srcSystem, h.srcComponent, h.seq,
+                                 msg.get_msgId(), msg.get_type(), msg.get_signed(), True,
+                                 self._tx_index, msg)
+            self._tx_index += 1
             self.tx_count += 1
+        self._deliver(frame)
+        return frame
 
     # -- receiving -----------------------------------------------------------------------
     def subscribe(self, callback: Callable[[MavFrame], None]) -> Callable[[], None]:
@@ -148,7 +162,7 @@ class Link:
         try:
             if send is not None:
                 self.send(send)
-            event.wait(timeout_s)
+            self.clock.wait(event, timeout_s)
         finally:
             unsubscribe()
         return found[0] if found else None
@@ -156,7 +170,7 @@ class Link:
     def silent_for_s(self) -> float:
         """Seconds since the last received frame (inf if none yet)."""
         last = self.last_rx_mono_ns
-        return float("inf") if last is None else (time.monotonic_ns() - last) / 1e9
+        return float("inf") if last is None else (self.clock.monotonic_ns() - last) / 1e9
 
     def close(self) -> None:
         self._stop.set()
@@ -195,13 +209,13 @@ class Link:
                 if self._stop.is_set():
                     return
                 self.read_error = str(exc)
-                time.sleep(0.05)
+                self.clock.sleep(0.05)
                 continue
             if not data:
                 if getattr(conn, "fd", None) is None:
-                    time.sleep(0.005)
+                    self.clock.sleep(0.005)
                 continue
-            t = time.monotonic_ns()
+            t = self.clock.monotonic_ns()
             data = data.encode("latin-1") if isinstance(data, str) else bytes(data)
             if self._datagrams:
                 self._reset_parser()
@@ -213,7 +227,7 @@ class Link:
         if mav.buf_len() > 0:
             leftover = bytes(mav.buf[mav.buf_index:])
             self.bad_count += 1
-            self._deliver(MavFrame(time.monotonic_ns(), "rx", leftover, 0, 0, 0, -1,
+            self._deliver(MavFrame(self.clock.monotonic_ns(), "rx", leftover, 0, 0, 0, -1,
                                    "BAD_DATA", False, False, self._next_rx_index(), None))
         mav.buf = bytearray()
         mav.buf_index = 0
@@ -241,7 +255,8 @@ class Link:
 
 
 def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
-              compid: int = P.GCS_COMPID, signing_key: bytes | None = None) -> Link:
+              compid: int = P.GCS_COMPID, signing_key: bytes | None = None,
+              clock: Clock = WALL) -> Link:
     """Open a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial).
 
     With `signing_key` every frame sent is signed and unsigned or wrongly signed frames
@@ -259,7 +274,18 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
                                           autoreconnect=False, retries=0)
     except (OSError, ValueError, OverflowError, ImportError) as exc:
         raise LinkError(f"{url}: cannot open ({_reason(exc)})") from None
-    return Link(url, conn, tap, sysid, compid, signing_key)
+    return Link(url, conn, tap, sysid, compid, signing_key, clock)
+
+
+def _parse_one(raw: bytes) -> Any:
+    """The first message in raw bytes, or None if they do not parse."""
+    parser = P.MAVLINK.MAVLink(None, P.GCS_SYSID, P.GCS_COMPID)
+    parser.robust_parsing = True
+    try:
+        msgs = parser.parse_buffer(raw) or []
+    except Exception:  # an unparsable recorded frame is still re-sent as bytes
+        return None
+    return msgs[0] if msgs and msgs[0].get_type() != "BAD_DATA" else None
 
 
 def _signed(raw: bytes) -> bool:

@@ -1,0 +1,32 @@
+"""FlightResult: what `fly` returns: how the flight ended, why, and the flown verdict."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from ras_mav.setpoints import SetpointStream
+from ras_mav.verify import Verdict
+
+
+@dataclass
+class FlightResult:
+    ok: bool  # flew to the end and the flown track meets the spec
+    completed: bool  # the plan was streamed to its end and the stay held
+    reason: str  # one line: what happened
+    verdict: Verdict | None = None
+    stream: SetpointStream | None = None
+    persona: str = ""
+    max_track_error_m: float = 0.0
+    skipped_setpoints: int = 0
+    send_mono_ns: list[int] = field(default_factory=list)
+    flight_time_s: float = 0.0  # vehicle time from stream start to end of stay
+    interrupted: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"ok": self.ok, "completed": self.completed, "reason": self.reason,
+                "persona": self.persona, "max_track_error_m": self.max_track_error_m,
+                "skipped_setpoints": self.skipped_setpoints,
+                "flight_time_s": self.flight_time_s, "interrupted": self.interrupted,
+                "stretch": self.stream.stretch if self.stream else None,
+                "verdict": self.verdict.to_dict() if self.verdict else None}

@@ -1,0 +1,110 @@
+"""The flown verdict: one function and one set of tolerances, for `fly` and `analyze` alike.
+
+The flown track (telemetry on the vehicle's clock) is resampled every tau * stretch from
+the stream's start t0 to the window's end, mapped back to field units with velocities as
+flown, and checked by verify.check_trajectory. Telemetry is noisy and the input is a
+difference of two measured velocities, so a flown |u| of 1.04 is not a violation of
+u_max = 1 that the vehicle committed: bounds get FLOWN_BOUND_TOL of slack and rest at the
+end is |v| <= FLOWN_REST_TOL (half the target's v_tol of 0.1). Positions (domain, avoid,
+reach) get no slack. The window is written into the verdict's extra fields, so `analyze`
+judges the same samples `fly` judged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ras_mav.compiler import ned_track_to_field
+from ras_mav.link.telemetry import VehicleState
+from ras_mav.mission import Mission
+from ras_mav.verify import Verdict, check_trajectory
+
+FLOWN_REST_TOL = 0.05  # |v| at the end of the stay, field units
+FLOWN_BOUND_TOL = 0.05  # slack on field/target bounds and on |u|, |v| limits
+
+
+@dataclass(frozen=True)
+class FlownWindow:
+    """Where the judged samples lie on the vehicle clock."""
+
+    t0_vehicle_s: float  # vehicle time of stream t_s = 0
+    end_vehicle_s: float  # last instant judged
+    step_s: float  # tau times the compiler's stretch
+
+    def sample_times_s(self) -> np.ndarray:
+        """Stream times of the samples: 0, step, ... up to the end (at least the first)."""
+        n = max(0, int(math.floor((self.end_vehicle_s - self.t0_vehicle_s) / self.step_s
+                                  + 1e-9)))
+        return np.arange(n + 1) * self.step_s
+
+    def to_extra(self) -> dict[str, float]:
+        return {"t0_vehicle_s": self.t0_vehicle_s, "end_vehicle_s": self.end_vehicle_s,
+                "step_s": self.step_s}
+
+    @staticmethod
+    def from_extra(d: Mapping[str, Any]) -> FlownWindow | None:
+        """The window a recorded flown verdict was judged on, or None if it has none."""
+        try:
+            return FlownWindow(float(d["t0_vehicle_s"]), float(d["end_vehicle_s"]),
+                               float(d["step_s"]))
+        except (KeyError, TypeError, ValueError):
+            return None
+
+
+@dataclass
+class FlownCheck:
+    verdict: Verdict
+    samples: np.ndarray  # (N+1, 4) field states at the sample times
+    sample_t_s: np.ndarray  # (N+1,) stream time of each sample
+    pos_ned_m: np.ndarray  # (N+1, 3) the resampled track
+    vel_ned_mps: np.ndarray  # (N+1, 3)
+
+
+def interp_track(t_s: np.ndarray, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray,
+                 at_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Track position and velocity (M, 3) at vehicle times at_s, linear between samples
+    (t_s (S,) in any order)."""
+    order = np.argsort(t_s, kind="stable")
+    t = t_s[order]
+    pos = np.column_stack([np.interp(at_s, t, pos_ned_m[order, i]) for i in range(3)])
+    vel = np.column_stack([np.interp(at_s, t, vel_ned_mps[order, i]) for i in range(3)])
+    return pos, vel
+
+
+def flown_verdict(mission: Mission, t_s: np.ndarray, pos_ned_m: np.ndarray,
+                  vel_ned_mps: np.ndarray, window: FlownWindow) -> FlownCheck:
+    """Judge a flown track (vehicle times t_s (S,), NED pos/vel (S, 3)) over `window`."""
+    sample_t = window.sample_times_s()
+    pos, vel = interp_track(t_s, pos_ned_m, vel_ned_mps, window.t0_vehicle_s + sample_t)
+    samples = ned_track_to_field(mission.frame, pos, vel)
+    verdict = check_trajectory(mission.problem, samples, None, window.step_s,
+                               rest_tol=FLOWN_REST_TOL, bound_tol=FLOWN_BOUND_TOL)
+    for c in verdict.checks.values():
+        if c.first_step is not None and c.first_step < len(sample_t):
+            c.first_time_s = float(sample_t[c.first_step])
+    verdict.extra.update({"samples": len(sample_t), "rest_tol": FLOWN_REST_TOL,
+                          "bound_tol": FLOWN_BOUND_TOL, **window.to_extra()})
+    return FlownCheck(verdict, samples, sample_t, pos, vel)
+
+
+def judge_flight(mission: Mission, states: Sequence[VehicleState], t0_vehicle_s: float,
+                 planned_s: float, step_s: float, **extra: float) -> Verdict | None:
+    """The flown verdict at the end of `fly`: from the stream's start to the end of the stay
+    (planned_s after it) or the last state, whichever is first; None with too little track.
+    `extra` goes into the verdict's extra fields (the log's /check/results)."""
+    if sum(1 for st in states if st.t_s >= t0_vehicle_s - 0.5) < 2:
+        return None
+    window = FlownWindow(t0_vehicle_s, min(states[-1].t_s, t0_vehicle_s + planned_s), step_s)
+    if len(window.sample_times_s()) < 2:
+        return None
+    t = np.array([st.t_s for st in states])
+    pos = np.array([st.pos_ned_m for st in states])
+    vel = np.array([st.vel_ned_mps for st in states])
+    verdict = flown_verdict(mission, t, pos, vel, window).verdict
+    verdict.extra.update(extra)
+    return verdict

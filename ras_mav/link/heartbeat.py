@@ -1,0 +1,42 @@
+"""GcsHeartbeat: the ground's own HEARTBEAT, once per vehicle second, on its own thread.
+
+An autopilot counts a GCS (here an onboard controller) as lost when its heartbeats stop;
+the period follows the vehicle's clock rate, so a SITL at speed 10 hears one every 0.1 s
+of ground time. The waits run on the link's Clock.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+from ras_mav.link import _protocol as P
+from ras_mav.link.transport import Link, MavFrame
+
+
+def send_heartbeat(link: Link) -> MavFrame:
+    """One HEARTBEAT as an onboard controller with no autopilot, state ACTIVE."""
+    return link.send(link._mav.heartbeat_encode(
+        P.MAV_TYPE_ONBOARD_CONTROLLER, P.MAV_AUTOPILOT_INVALID, 0, 0, P.MAV_STATE_ACTIVE))
+
+
+class GcsHeartbeat:
+    """Send a heartbeat every 1 / rate() ground seconds (rate at least 1) until stop()."""
+
+    def __init__(self, link: Link, rate: Callable[[], float] = lambda: 1.0) -> None:
+        self.link, self.rate = link, rate
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="ras-mav-heartbeat",
+                                        daemon=True)
+
+    def start(self) -> GcsHeartbeat:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            send_heartbeat(self.link)
+            self.link.clock.wait(self._stop, 1.0 / max(1.0, self.rate()))
