@@ -154,7 +154,7 @@ def record_flight(mission: Mission, plan: Plan, log_path: Path, options: SitlOpt
         rec.attach(schemas.ATTACH_SETPOINTS, json.dumps(stream.to_dict()).encode(),
                    "application/json")
         rec.metadata("run", {"tool": "ras-mav session", "endpoint": f"udpin:127.0.0.1:{port}",
-                             "autopilot": options.autopilot, "speed": options.speed})
+                             "autopilot": options.autopilot, "speed": str(options.speed)})
         rec.metadata("sitl", options.to_metadata())
         session = RecordedSession(f"udpin:127.0.0.1:{port}", rec)
         try:

@@ -68,8 +68,8 @@ class FlightTopics:
                                          "phase": name, "detail": detail})
 
     def vehicle(self, sysid: int, compid: int, persona: str, vehicle_type: int) -> None:
-        self.rec.metadata("vehicle", {"sysid": sysid, "compid": compid,
-                                      "autopilot": persona, "type": vehicle_type})
+        self.rec.metadata("vehicle", {"sysid": str(sysid), "compid": str(compid),
+                                      "autopilot": persona, "type": str(vehicle_type)})
 
     def stream(self, blob: dict[str, Any]) -> None:
         """The compiled setpoint stream, attached as JSON."""

@@ -14,10 +14,12 @@ from __future__ import annotations
 import contextlib
 import threading
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink import mavutil
+from pymavlink.dialects.v20.common import MAVLink_message as Message  # one message
 
 from ras_mav.clock import WALL, Clock
 from ras_mav.errors import LinkError
@@ -40,7 +42,8 @@ class MavFrame:
     signed: bool
     crc_ok: bool
     index: int = 0  # per-direction counter, ties decoded messages and setpoints to it
-    msg: Any = field(default=None, repr=False, compare=False)  # the pymavlink message
+    # The parsed pymavlink Message; None only for bytes that did not parse (crc_ok False).
+    msg: Any = field(default=None, repr=False, compare=False)
 
     def fields(self) -> dict[str, Any] | None:
         """Decoded fields (pymavlink's to_dict without its type tag), or None if unparsed."""
@@ -51,13 +54,14 @@ class MavFrame:
         return d
 
 
-Tap = Callable[[MavFrame], None]
+Tap = Callable[[MavFrame], None]  # sees every frame in and out (the recorder)
+Subscriber = Callable[[MavFrame], None]  # sees every frame received (reader thread)
 
 
 class Link:
     """A MAVLink 2 connection with a reader thread; thread-safe `send`."""
 
-    def __init__(self, url: str, conn: Any, tap: Tap | None = None,
+    def __init__(self, url: str, conn: mavutil.mavfile, tap: Tap | None = None,
                  sysid: int = P.GCS_SYSID, compid: int = P.GCS_COMPID,
                  signing_key: bytes | None = None, clock: Clock = WALL) -> None:
         self.url = url
@@ -75,9 +79,10 @@ class Link:
         # in write(); without one lock around both, a datagram from a new address during a
         # send raised "Set changed size during iteration" (seen under the fuzz campaign).
         udp = isinstance(conn, mavutil.mavudp)
-        self._conn_lock: Any = threading.Lock() if udp else contextlib.nullcontext()
+        self._conn_lock: AbstractContextManager[Any] = (
+            threading.Lock() if udp else contextlib.nullcontext())
         self._subs_lock = threading.Lock()
-        self._subs: list[Callable[[MavFrame], None]] = []
+        self._subs: list[Subscriber] = []
         self._stop = threading.Event()
         self._rx_index = 0
         self._tx_index = 0
@@ -93,7 +98,7 @@ class Link:
         self._thread.start()
 
     # -- sending -------------------------------------------------------------------------
-    def send(self, msg: Any) -> MavFrame:
+    def send(self, msg: Message) -> MavFrame:
         """Pack and send one message; returns its frame with the send time."""
         with self._send_lock:
             buf = bytes(msg.pack(self._mav))
@@ -133,7 +138,7 @@ class Link:
         return frame
 
     # -- receiving -----------------------------------------------------------------------
-    def subscribe(self, callback: Callable[[MavFrame], None]) -> Callable[[], None]:
+    def subscribe(self, callback: Subscriber) -> Callable[[], None]:
         """Call `callback(frame)` for every received frame (on the reader thread)."""
         with self._subs_lock:
             self._subs.append(callback)
@@ -146,7 +151,7 @@ class Link:
         return unsubscribe
 
     def wait_for(self, predicate: Callable[[MavFrame], bool], timeout_s: float,
-                 send: Any = None) -> MavFrame | None:
+                 send: Message | None = None) -> MavFrame | None:
         """The first received frame for which `predicate` holds, or None after timeout_s.
 
         With `send`, that message is sent after subscribing, so a fast answer is not missed."""
@@ -239,7 +244,7 @@ class Link:
         self._rx_index += 1
         return index
 
-    def _rx_frame(self, msg: Any, t: int) -> MavFrame:
+    def _rx_frame(self, msg: Message, t: int) -> MavFrame:
         self.last_rx_mono_ns = t
         self.rx_count += 1
         index = self._rx_index
@@ -277,7 +282,7 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
     return Link(url, conn, tap, sysid, compid, signing_key, clock)
 
 
-def _parse_one(raw: bytes) -> Any:
+def _parse_one(raw: bytes) -> Message | None:
     """The first message in raw bytes, or None if they do not parse."""
     parser = P.MAVLINK.MAVLink(None, P.GCS_SYSID, P.GCS_COMPID)
     parser.robust_parsing = True
