@@ -1,7 +1,8 @@
-"""Headless figures (matplotlib Agg): the paper's Fig. 1-5 for a plan, and flown-vs-planned.
+"""Headless figures (matplotlib Agg): the paper's Fig. 1-5 for a plan (`ras-mav plan`).
 
-The only module that imports matplotlib. Every function takes plain values and a path and
-writes one PNG; none of them shows a window.
+The flight report's figures (flown against planned) are in analyze/figures.py, which draws
+the field and the planned path with `draw_field` and `dense_path` from here. Every plotting
+function takes plain values and a path and writes one PNG; none of them shows a window.
 """
 
 from __future__ import annotations

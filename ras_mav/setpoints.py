@@ -19,22 +19,22 @@ from typing import Any
 
 import numpy as np
 
-from ras_mav.link import _protocol as P
+from ras_mav.link import _protocol as protocol
 from ras_mav.plan import write_json_atomic
 
 FORMAT_TAG = "ras-mav.setpoints/1"
 
 # Named type_mask combinations (a set bit means "ignore"); yaw and yaw rate always ignored.
-_NO_YAW = P.IGNORE_YAW | P.IGNORE_YAW_RATE
+_NO_YAW = protocol.IGNORE_YAW | protocol.IGNORE_YAW_RATE
 TYPE_MASKS = {
-    "position": _NO_YAW | P.IGNORE_VELOCITY | P.IGNORE_ACCELERATION,  # 0x0DF8
-    "velocity": _NO_YAW | P.IGNORE_POSITION | P.IGNORE_ACCELERATION,  # 0x0DC7
-    "position+velocity": _NO_YAW | P.IGNORE_ACCELERATION,  # 0x0DC0
-    "velocity+acceleration": _NO_YAW | P.IGNORE_POSITION,  # 0x0C07
+    "position": _NO_YAW | protocol.IGNORE_VELOCITY | protocol.IGNORE_ACCELERATION,  # 0x0DF8
+    "velocity": _NO_YAW | protocol.IGNORE_POSITION | protocol.IGNORE_ACCELERATION,  # 0x0DC7
+    "position+velocity": _NO_YAW | protocol.IGNORE_ACCELERATION,  # 0x0DC0
+    "velocity+acceleration": _NO_YAW | protocol.IGNORE_POSITION,  # 0x0C07
     "position+velocity+acceleration": _NO_YAW,  # 0x0C00
 }
 DEFAULT_TYPE_MASK = TYPE_MASKS["position+velocity+acceleration"]
-FRAME_LOCAL_NED = P.MAV_FRAME_LOCAL_NED
+FRAME_LOCAL_NED = protocol.MAV_FRAME_LOCAL_NED
 
 
 @dataclass(frozen=True)

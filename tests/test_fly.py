@@ -19,8 +19,7 @@ import pytest
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import common as mavlink2
 
-from ras_mav.record import open_flight
-from ras_mav.record import schemas as S
+from ras_mav.record import open_flight, schemas
 from tests.conftest import ROOT
 
 _RUNNER = textwrap.dedent("""
@@ -113,7 +112,7 @@ def test_fly_sitl_paper_mission(tmp_path):
     assert log.plan is not None and log.mission_text and "margin = 0.1" in log.mission_text
     assert log.metadata["run"]["endpoint"].startswith("udpin:")
     assert any(p == "land" for _, p, _ in log.phases)
-    assert len(log.topic(S.FIELD)[0]["entities"]) == 5
+    assert len(log.topic(schemas.FIELD)[0]["entities"]) == 5
     assert any(entry["name"] == "vehicle" for entry in log.logs)  # STATUSTEXT kept
     # one flown verdict: `ras-mav analyze` on this log says what the log's flown check says
     a = subprocess.run([sys.executable, "-m", "ras_mav", "analyze", str(log_path), "--json"],
@@ -300,5 +299,5 @@ def test_raw_frames_are_base64_of_wire_bytes(tmp_path):
         sent = send_heartbeat(link)
         link.close()
     log = open_flight(path)
-    raw = log.topic(S.MAVLINK_TX)[0]["raw_b64"]
+    raw = log.topic(schemas.MAVLINK_TX)[0]["raw_b64"]
     assert base64.b64decode(raw) == sent.raw and sent.raw[0] == 0xFD  # MAVLink 2 magic

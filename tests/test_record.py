@@ -17,8 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from ras_mav.errors import LogFormatError
 from ras_mav.link.transport import MavFrame
-from ras_mav.record import Recorder, open_flight
-from ras_mav.record import schemas as S
+from ras_mav.record import Recorder, open_flight, schemas
 
 
 def _frames(n: int) -> list[MavFrame]:
@@ -37,21 +36,22 @@ def _frames(n: int) -> list[MavFrame]:
 def _write_sample(path, n_frames=50):
     frames = _frames(n_frames)
     with Recorder(path) as rec:
-        rec.attach(S.ATTACH_MISSION, b'name = "t"\n', "application/toml")
+        rec.attach(schemas.ATTACH_MISSION, b'name = "t"\n', "application/toml")
         rec.metadata("run", {"tool": "ras-mav", "endpoint": "test"})
         for f in frames:
             rec.frame(f)
         for k in range(10):
-            rec.message(S.SETPOINT, {"index": k, "phase": "stream", "t_s": k * 0.02,
+            rec.message(schemas.SETPOINT, {"index": k, "phase": "stream", "t_s": k * 0.02,
                                      "t_mono_ns": 1000 + k, "tx_index": k,
                                      "pos_ned_m": [k, 0, -2], "vel_ned_mps": [1, 0, 0],
                                      "acc_ned_mps2": [0, 0, 0], "feedback_ned_m": [0, 0, 0],
                                      "type_mask": 0xC00})
-            rec.message(S.VEHICLE_STATE, {"t_s": k * 0.1, "t_mono_ns": 2000 + k,
+            rec.message(schemas.VEHICLE_STATE, {"t_s": k * 0.1, "t_mono_ns": 2000 + k,
                                           "pos_ned_m": [k, 0, -2], "vel_ned_mps": [0, 0, 0],
                                           "armed": True, "mode": "OFFBOARD", "landed": False})
-        rec.log("hello", S.WARNING)
-        rec.message(S.CHECKS, {"kind": "flown", "ok": True, "checks": {}, "nan": float("nan")})
+        rec.log("hello", schemas.WARNING)
+        rec.message(schemas.CHECKS, {"kind": "flown", "ok": True, "checks": {},
+                                     "nan": float("nan")})
     return frames
 
 
@@ -64,7 +64,8 @@ def test_roundtrip_with_the_mcap_library(tmp_path):
         summary = reader.get_summary()
         assert summary is not None
         topics = {c.topic for c in summary.channels.values()}
-        assert {S.MAVLINK_RX, "/mavlink/rx/LOCAL_POSITION_NED", S.SETPOINT, S.LOG} <= topics
+        assert {schemas.MAVLINK_RX, "/mavlink/rx/LOCAL_POSITION_NED", schemas.SETPOINT,
+                schemas.LOG} <= topics
         names = {s.name for s in summary.schemas.values()}
         assert "foxglove.Log" in names
         assert all(s.encoding == "jsonschema" for s in summary.schemas.values())
@@ -77,7 +78,7 @@ def test_roundtrip_with_the_mcap_library(tmp_path):
     assert log.states.mode == ["OFFBOARD"] * 10
     assert log.mission_text == 'name = "t"\n'
     assert log.metadata["run"]["endpoint"] == "test"
-    assert log.logs[0]["message"] == "hello" and log.logs[0]["level"] == S.WARNING
+    assert log.logs[0]["message"] == "hello" and log.logs[0]["level"] == schemas.WARNING
     assert log.checks[0]["nan"] is None  # non-finite floats become null, valid JSON
 
 

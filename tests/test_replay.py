@@ -6,8 +6,7 @@ import json
 
 import pytest
 
-from ras_mav.analyze import replay as R
-from ras_mav.analyze import report
+from ras_mav.analyze import replay, report
 from ras_mav.record import open_flight
 from ras_mav.sitl_process import SitlProcess, free_udp_port
 from tests.conftest import ROOT, run_cli
@@ -30,7 +29,7 @@ def test_replay_sitl_check_reproduces_the_flight(flight, tmp_path):
                 timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     out = json.loads(r.stdout)
-    assert out["check"]["ok"] and out["check"]["max_m"] <= R.REPLAY_TOL_M
+    assert out["check"]["ok"] and out["check"]["max_m"] <= replay.REPLAY_TOL_M
     assert out["check"]["compared_s"] > 8.0
     orig, again = open_flight(flight), open_flight(new)
     assert out["frames_sent"] == sum(1 for f in orig.frames if f.direction == "tx")
@@ -45,14 +44,14 @@ def test_replay_to_url_records_a_new_log(flight, tmp_path):
     """--to udpin:... with a SITL started by hand; the new log analyses like the original."""
     port = free_udp_port()
     orig = open_flight(flight)
-    opts = R.sitl_options_of(orig, 0.5)
+    opts = replay.sitl_options_of(orig, 0.5)
     new = tmp_path / "to.mcap"
     with SitlProcess(opts, port):
         r = run_cli("replay", str(flight), "--to", f"udpin:127.0.0.1:{port}", "--speed", "0.5",
                     "--log", str(new), timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "replay:" in r.stdout
-    dev = R.deviation(orig, open_flight(new))
+    dev = replay.deviation(orig, open_flight(new))
     assert dev.ok, dev
 
 

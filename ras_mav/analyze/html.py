@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ras_mav.analyze import figures as F
+from ras_mav.analyze import figures as drawing
 from ras_mav.analyze.export import write_atomic
 from ras_mav.analyze.metrics import mode_changes
 from ras_mav.analyze.report import FlightReport, _f
@@ -66,13 +66,13 @@ def figures(report: FlightReport, baseline: FlightReport | None = None) -> dict[
     fv = r.spec.first_violation_state
     viol_xy = (fv["x"][0], fv["x"][2]) if fv else None
     verdict = "spec held" if r.ok else f"spec violated: {fv['check'] if fv else '?'}"
-    out = {"field": F.field_figure(prob, r.log.plan, r.flown_xy(), viol_xy,
+    out = {"field": drawing.field_figure(prob, r.log.plan, r.flown_xy(), viol_xy,
                                    baseline.flown_xy() if baseline else None,
                                    f"{r.mission.name}: planned vs flown ({verdict})")}
-    markers = [F.Marker(e.t_s, e.text, "failsafe" if e.kind == "failsafe" else "mode")
+    markers = [drawing.Marker(e.t_s, e.text, "failsafe" if e.kind == "failsafe" else "mode")
                for e in mode_changes(r.events)]
     if fv is not None:
-        markers.append(F.Marker(fv["t_s"], f"{fv['check']} violated", "violation"))
+        markers.append(drawing.Marker(fv["t_s"], f"{fv['check']} violated", "violation"))
     s, tau = r.spec.samples, r.spec.tau_s
     t_f = r.spec.sample_t_s
     u_f = np.diff(s[:, [1, 3]], axis=0) / tau if len(s) > 1 else np.zeros((0, 2))
@@ -83,12 +83,12 @@ def figures(report: FlightReport, baseline: FlightReport | None = None) -> dict[
         v_p, u_p = plan.states[:, [1, 3]] / k, plan.inputs / k**2
     else:
         t_p, v_p, u_p = t_f, np.zeros((len(t_f), 2)), np.zeros((0, 2))
-    out["series"] = F.series_figure(t_p, v_p, u_p, t_f, s[:, [1, 3]], u_f, markers,
+    out["series"] = drawing.series_figure(t_p, v_p, u_p, t_f, s[:, [1, 3]], u_f, markers,
                                     prob.dynamics.v_max, prob.dynamics.u_max)
-    out["error"] = F.error_figure(r.tracking.t_s, r.tracking.error_m, r.tracking.threshold_m,
+    out["error"] = drawing.error_figure(r.tracking.t_s, r.tracking.error_m, r.tracking.threshold_m,
                                   markers)
     nominal_ms = 1000.0 / (r.timing.rate_hz * max(r.timing.clock.rate, 1e-9))
-    out["intervals"] = F.interval_figure(r.stream.intervals_wall_ms, nominal_ms)
+    out["intervals"] = drawing.interval_figure(r.stream.intervals_wall_ms, nominal_ms)
     return out
 
 

@@ -7,16 +7,14 @@ stream t_s = 0) unless a name says `_wall_` (ground monotonic, what the sender e
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ras_mav.analyze.spec import Timing, Track, stream_mask
-from ras_mav.link import _protocol as P
-from ras_mav.record import FlightLog
-from ras_mav.record import schemas as S
+from ras_mav.link import _protocol as protocol
+from ras_mav.record import FlightLog, schemas
 
 AXES = ("north", "east", "down")
 TRACK_THRESHOLD_M = 0.10  # "time above threshold" counts |error| beyond this
@@ -183,26 +181,27 @@ def link_stats(log: FlightLog) -> LinkStats:
                       "lost": k, "loss_pct": 100.0 * k / (n + k) if n + k else 0.0,
                       "repeated_seq": repeats[key],
                       "seq_frozen": n > 2 and repeats[key] == n - 1})
-    acks = log.messages.get(S.decoded_topic("rx", "COMMAND_ACK"), [])
+    acks = log.messages.get(schemas.decoded_topic("rx", "COMMAND_ACK"), [])
     commands = []
-    for m in log.messages.get(S.decoded_topic("tx", "COMMAND_LONG"), []):
+    for m in log.messages.get(schemas.decoded_topic("tx", "COMMAND_LONG"), []):
         d = m.data
         ack = next((a.data for a in acks if a.data.get("command") == d.get("command")
                     and a.data["t_mono_ns"] >= d["t_mono_ns"]), None)
         commands.append({
             "t_mono_ns": d["t_mono_ns"], "command": d.get("command"),
             "name": _CMD_NAMES.get(d.get("command"), str(d.get("command"))),
-            "result": None if ack is None else P.RESULT_NAMES.get(ack.get("result"),
+            "result": None if ack is None else protocol.RESULT_NAMES.get(ack.get("result"),
                                                                    str(ack.get("result"))),
             "latency_wall_ms": None if ack is None else (ack["t_mono_ns"] - d["t_mono_ns"]) / 1e6,
         })
     return LinkStats(peers, bad, commands)
 
 
-_CMD_NAMES = {P.CMD_NAV_LAND: "NAV_LAND", P.CMD_NAV_TAKEOFF: "NAV_TAKEOFF",
-              P.CMD_DO_SET_MODE: "DO_SET_MODE", P.CMD_COMPONENT_ARM_DISARM: "ARM_DISARM",
-              P.CMD_SET_MESSAGE_INTERVAL: "SET_MESSAGE_INTERVAL",
-              P.CMD_REQUEST_MESSAGE: "REQUEST_MESSAGE"}
+_CMD_NAMES = {protocol.CMD_NAV_LAND: "NAV_LAND", protocol.CMD_NAV_TAKEOFF: "NAV_TAKEOFF",
+              protocol.CMD_DO_SET_MODE: "DO_SET_MODE",
+              protocol.CMD_COMPONENT_ARM_DISARM: "ARM_DISARM",
+              protocol.CMD_SET_MESSAGE_INTERVAL: "SET_MESSAGE_INTERVAL",
+              protocol.CMD_REQUEST_MESSAGE: "REQUEST_MESSAGE"}
 
 
 @dataclass
@@ -223,12 +222,12 @@ def timeline(log: FlightLog, timing: Timing) -> list[Event]:
 
     events: list[Event] = []
     mode, armed = None, None
-    for m in log.messages.get(S.decoded_topic("rx", "HEARTBEAT"), []):
+    for m in log.messages.get(schemas.decoded_topic("rx", "HEARTBEAT"), []):
         d = m.data
-        if d.get("autopilot") == P.MAV_AUTOPILOT_INVALID:
+        if d.get("autopilot") == protocol.MAV_AUTOPILOT_INVALID:
             continue
-        name = P.mode_map(d.get("autopilot", 0)).name_of(int(d.get("custom_mode", 0)))
-        arm = bool(int(d.get("base_mode", 0)) & P.MAV_MODE_FLAG_SAFETY_ARMED)
+        name = protocol.mode_map(d.get("autopilot", 0)).name_of(int(d.get("custom_mode", 0)))
+        arm = bool(int(d.get("base_mode", 0)) & protocol.MAV_MODE_FLAG_SAFETY_ARMED)
         if name != mode:
             events.append(Event(at(d["t_mono_ns"]), "mode", name))
             mode = name
@@ -251,7 +250,3 @@ def timeline(log: FlightLog, timing: Timing) -> list[Event]:
 
 def mode_changes(events: list[Event]) -> list[Event]:
     return [e for e in events if e.kind in ("mode", "failsafe")]
-
-
-def finite(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else x

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ras_mav.analyze import metrics as M
-from ras_mav.analyze import spec as SP
+from ras_mav.analyze import metrics
+from ras_mav.analyze import spec as spec_check
 from ras_mav.mission import Mission
 from ras_mav.record import FlightLog
 
@@ -24,13 +24,13 @@ from ras_mav.record import FlightLog
 class FlightReport:
     log: FlightLog = field(repr=False)
     mission: Mission = field(repr=False)
-    track: SP.Track = field(repr=False)
-    timing: SP.Timing
-    spec: SP.SpecResult
-    tracking: M.Tracking
-    stream: M.StreamStats
-    link: M.LinkStats
-    events: list[M.Event]
+    track: spec_check.Track = field(repr=False)
+    timing: spec_check.Timing
+    spec: spec_check.SpecResult
+    tracking: metrics.Tracking
+    stream: metrics.StreamStats
+    link: metrics.LinkStats
+    events: list[metrics.Event]
     notes: list[str]
 
     @property
@@ -84,19 +84,19 @@ class FlightReport:
         }
 
 
-def analyze(log: FlightLog, threshold_m: float = M.TRACK_THRESHOLD_M) -> FlightReport:
+def analyze(log: FlightLog, threshold_m: float = metrics.TRACK_THRESHOLD_M) -> FlightReport:
     """Every check and metric of one flight log. Raises LogFormatError if unusable."""
-    mission = SP.mission_of(log)
-    track = SP.track_of(log)
-    timing = SP.timing_of(log, track)
-    result = SP.check_flown(log, mission, track, timing)
+    mission = spec_check.mission_of(log)
+    track = spec_check.track_of(log)
+    timing = spec_check.timing_of(log, track)
+    result = spec_check.check_flown(log, mission, track, timing)
     notes = list(result.notes)
     if log.plan is None:
         notes.append("no plan.json attachment: the planned path is the setpoint stream")
     report = FlightReport(log, mission, track, timing, result,
-                          M.tracking(log, track, timing, threshold_m),
-                          M.stream_stats(log, timing), M.link_stats(log),
-                          M.timeline(log, timing), notes)
+                          metrics.tracking(log, track, timing, threshold_m),
+                          metrics.stream_stats(log, timing), metrics.link_stats(log),
+                          metrics.timeline(log, timing), notes)
     for p in report.link.peers:
         if p["seq_frozen"]:
             notes.append(f"{p['direction']} {p['sysid']}/{p['compid']}: the MAVLink sequence "

@@ -23,8 +23,7 @@ import numpy as np
 from ras_mav.errors import LogFormatError, RasMavError
 from ras_mav.flight import verdict as flown
 from ras_mav.mission import Mission, parse_mission
-from ras_mav.record import FlightLog
-from ras_mav.record import schemas as S
+from ras_mav.record import FlightLog, schemas
 from ras_mav.verify import Verdict
 
 LAND_PHASES = ("land", "landing", "disarm")
@@ -100,11 +99,11 @@ class SpecResult:
 def mission_of(log: FlightLog) -> Mission:
     """The mission the flight flew, from its attached mission.toml."""
     if log.mission_text is None:
-        raise LogFormatError(f"{log.path}: no {S.ATTACH_MISSION} attachment: the spec "
+        raise LogFormatError(f"{log.path}: no {schemas.ATTACH_MISSION} attachment: the spec "
                              "cannot be checked")
     try:
-        return parse_mission(tomllib.loads(log.mission_text), f"{log.path}:{S.ATTACH_MISSION}",
-                             log.mission_text)
+        return parse_mission(tomllib.loads(log.mission_text),
+                             f"{log.path}:{schemas.ATTACH_MISSION}", log.mission_text)
     except tomllib.TOMLDecodeError as exc:
         raise LogFormatError(f"{log.path}: attached mission is not TOML ({exc})") from None
     except RasMavError as exc:
@@ -116,7 +115,7 @@ def track_of(log: FlightLog) -> Track:
     st = log.states
     if len(st.t_s):
         return Track(st.t_s, st.t_mono_ns, st.pos_ned_m, st.vel_ned_mps, st.mode, st.armed)
-    rows = log.topic(S.decoded_topic("rx", "LOCAL_POSITION_NED"))
+    rows = log.topic(schemas.decoded_topic("rx", "LOCAL_POSITION_NED"))
     if not rows:
         raise LogFormatError(f"{log.path}: no vehicle states or LOCAL_POSITION_NED recovered")
     return Track(np.array([r["time_boot_ms"] / 1000.0 for r in rows]),
@@ -172,7 +171,7 @@ def recorded_window(log: FlightLog) -> flown.FlownWindow | None:
 
 
 def _setpoint_meta(log: FlightLog) -> dict[str, Any]:
-    blob = log.attachments.get(S.ATTACH_SETPOINTS)
+    blob = log.attachments.get(schemas.ATTACH_SETPOINTS)
     if blob is None:
         return {}
     try:

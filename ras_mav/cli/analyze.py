@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="compare the metrics and overlay the flown path of another log")
     p.add_argument("--salvage", metavar="OUT.mcap",
                    help="write the recoverable part of a damaged log as a complete file")
-    p.add_argument("--threshold", type=float, default=report.M.TRACK_THRESHOLD_M,
+    p.add_argument("--threshold", type=float, default=report.metrics.TRACK_THRESHOLD_M,
                    metavar="M", help="tracking error threshold, m (default 0.1)")
     p.set_defaults(run=run)
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ras_mav.analyze import replay as R
+from ras_mav.analyze import replay
 from ras_mav.cli._common import print_json
 from ras_mav.errors import UsageError
 from ras_mav.link.transport import open_link
@@ -20,7 +20,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "commands, setpoints) byte for byte with its original timing, to --to URL or to a "
         "fresh built-in SITL started as the original was (--sitl), and record the session "
         "as a new flight log. --check compares the two flown tracks: exit 0 within "
-        f"{R.REPLAY_TOL_M:g} m, 1 beyond, 2 bad input.")
+        f"{replay.REPLAY_TOL_M:g} m, 1 beyond, 2 bad input.")
     p.add_argument("log", help="flight log (.mcap) to replay")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--to", metavar="URL",
@@ -30,14 +30,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=float, default=None,
                    help="playback rate against the recording (2 = twice as fast; with --sitl "
                    "the SITL's speed factor scales too). Default 1; with --sitl, slowed so "
-                   f"the SITL runs at most {R.SITL_SPEED_MAX:g}x, where host jitter stays "
+                   f"the SITL runs at most {replay.SITL_SPEED_MAX:g}x, where host jitter stays "
                    "within the tolerance")
     p.add_argument("--log", dest="out", default=None, metavar="NEW.mcap",
                    help="the new flight log (default: FLIGHT.replay.mcap beside FLIGHT)")
     p.add_argument("--check", action="store_true",
                    help="report the largest deviation between the two flown tracks")
-    p.add_argument("--tolerance", type=float, default=R.REPLAY_TOL_M, metavar="M",
-                   help=f"--check tolerance, m (default {R.REPLAY_TOL_M:g})")
+    p.add_argument("--tolerance", type=float, default=replay.REPLAY_TOL_M, metavar="M",
+                   help=f"--check tolerance, m (default {replay.REPLAY_TOL_M:g})")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(run=run)
 
@@ -49,15 +49,15 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--log", "a new file, not the log being replayed", str(out))
     if args.to:
         open_link(args.to).close()  # a bad URL fails here, in one line, before any sending
-        result = R.replay(src, args.to, out, 1.0 if args.speed is None else args.speed)
+        result = replay.replay(src, args.to, out, 1.0 if args.speed is None else args.speed)
     else:
         speed = args.speed
         if speed is None:
-            speed = min(1.0, R.SITL_SPEED_MAX / R.sitl_options_of(src).speed)
-        result = R.replay_sitl(src, out, speed)
+            speed = min(1.0, replay.SITL_SPEED_MAX / replay.sitl_options_of(src).speed)
+        result = replay.replay_sitl(src, out, speed)
     dev = None
     if args.check:
-        dev = R.deviation(src, open_flight(out), args.tolerance)
+        dev = replay.deviation(src, open_flight(out), args.tolerance)
     if args.json:
         print_json({**result.to_dict(), "check": dev.to_dict() if dev else None})
     else:

@@ -6,14 +6,14 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ras_mav.link import _protocol as P
+from ras_mav.link import _protocol as protocol
 from ras_mav.link.telemetry import Telemetry
 from ras_mav.link.transport import Link
 
-_NAMES = {P.CMD_COMPONENT_ARM_DISARM: "arm/disarm", P.CMD_DO_SET_MODE: "set mode",
-          P.CMD_NAV_TAKEOFF: "takeoff", P.CMD_NAV_LAND: "land",
-          P.CMD_REQUEST_MESSAGE: "request message",
-          P.CMD_SET_MESSAGE_INTERVAL: "set message interval"}
+_NAMES = {protocol.CMD_COMPONENT_ARM_DISARM: "arm/disarm", protocol.CMD_DO_SET_MODE: "set mode",
+          protocol.CMD_NAV_TAKEOFF: "takeoff", protocol.CMD_NAV_LAND: "land",
+          protocol.CMD_REQUEST_MESSAGE: "request message",
+          protocol.CMD_SET_MESSAGE_INTERVAL: "set message interval"}
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ class Action:
                 lambda f: f.name == "COMMAND_ACK" and f.msg.command == cmd
                 and f.sysid == ident.sysid, self.timeout_s, send=msg)
             if ack is not None:
-                return ActionResult(what, P.RESULT_NAMES.get(ack.msg.result,
+                return ActionResult(what, protocol.RESULT_NAMES.get(ack.msg.result,
                                                              f"RESULT_{ack.msg.result}"))
         return ActionResult(what, "TIMEOUT")
 
@@ -70,14 +70,14 @@ class Action:
         return r
 
     def arm(self) -> ActionResult:
-        return self.command(P.CMD_COMPONENT_ARM_DISARM, 1.0, what="arm")
+        return self.command(protocol.CMD_COMPONENT_ARM_DISARM, 1.0, what="arm")
 
     def disarm(self) -> ActionResult:
-        return self.command(P.CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm")
+        return self.command(protocol.CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm")
 
     def set_mode(self, name: str) -> ActionResult:
         modes = self.telemetry.modes
-        return self.command(P.CMD_DO_SET_MODE, *modes.set_mode_params(name),
+        return self.command(protocol.CMD_DO_SET_MODE, *modes.set_mode_params(name),
                             what=f"set mode {name}")
 
     def hold(self) -> ActionResult:
@@ -86,20 +86,20 @@ class Action:
     def takeoff(self, height_m: float) -> ActionResult:
         """Climb to height_m above home (PX4 wants AMSL in param 7, ArduPilot relative)."""
         ident = self.telemetry.identity
-        if ident is not None and ident.autopilot == P.MAV_AUTOPILOT_PX4:
+        if ident is not None and ident.autopilot == protocol.MAV_AUTOPILOT_PX4:
             home = self.telemetry.home_alt_m
             alt = home + height_m if home is not None else math.nan
         else:
             alt = height_m
-        return self.command(P.CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan,
+        return self.command(protocol.CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan,
                             alt, what="takeoff")
 
     def land(self) -> ActionResult:
-        return self.command(P.CMD_NAV_LAND, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan,
+        return self.command(protocol.CMD_NAV_LAND, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan,
                             math.nan, what="land")
 
     def request_message(self, msgid: int) -> ActionResult:
-        return self.command(P.CMD_REQUEST_MESSAGE, float(msgid))
+        return self.command(protocol.CMD_REQUEST_MESSAGE, float(msgid))
 
     def request_home_position(self) -> ActionResult:
-        return self.request_message(P.MSG_HOME_POSITION)
+        return self.request_message(protocol.MSG_HOME_POSITION)

@@ -10,14 +10,15 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-from ras_mav.link import _protocol as P
+from ras_mav.link import _protocol as protocol
 from ras_mav.link.transport import Link, MavFrame
 
 
 def send_heartbeat(link: Link) -> MavFrame:
     """One HEARTBEAT as an onboard controller with no autopilot, state ACTIVE."""
     return link.send(link._mav.heartbeat_encode(
-        P.MAV_TYPE_ONBOARD_CONTROLLER, P.MAV_AUTOPILOT_INVALID, 0, 0, P.MAV_STATE_ACTIVE))
+        protocol.MAV_TYPE_ONBOARD_CONTROLLER, protocol.MAV_AUTOPILOT_INVALID, 0, 0,
+        protocol.MAV_STATE_ACTIVE))
 
 
 class GcsHeartbeat:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ras_mav.link import _protocol as P
+from ras_mav.link import _protocol as protocol
 from ras_mav.link import schedule
 from ras_mav.link.action import Action, ActionResult
 from ras_mav.link.telemetry import Telemetry
@@ -136,7 +136,7 @@ class Offboard:
             boot_ms = 0
         p = pos + fb
         msg = self.link._mav.set_position_target_local_ned_encode(
-            boot_ms, ident.sysid, ident.compid, P.MAV_FRAME_LOCAL_NED, type_mask,
+            boot_ms, ident.sysid, ident.compid, protocol.MAV_FRAME_LOCAL_NED, type_mask,
             float(p[0]), float(p[1]), float(p[2]), float(vel[0]), float(vel[1]),
             float(vel[2]), float(acc[0]), float(acc[1]), float(acc[2]), 0.0, 0.0)
         frame = self.link.send(msg)

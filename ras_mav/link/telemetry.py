@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ras_mav.errors import LinkError
-from ras_mav.link import _protocol as P
+from ras_mav.link import _protocol as protocol
 from ras_mav.link.transport import Link, MavFrame
 from ras_mav.link.vehicle_clock import VehicleClock
 
@@ -50,7 +50,7 @@ class Identity:
 
     @property
     def persona(self) -> str:
-        return P.persona_name(self.autopilot)
+        return protocol.persona_name(self.autopilot)
 
 
 @dataclass
@@ -74,7 +74,7 @@ class Telemetry:
         self.link = link
         self.clock = clock or VehicleClock(clock=link.clock)
         self.identity: Identity | None = None
-        self.modes = P.PX4_MODES
+        self.modes = protocol.PX4_MODES
         self._on_state = on_state
         self._on_text = on_statustext
         self._latest = _Latest()
@@ -149,10 +149,10 @@ class Telemetry:
         """The vehicle's horizontal (accel m/s², speed m/s) per-axis limits from its
         parameters (PX4 MPC_ACC_HOR, MPC_XY_VEL_MAX; ArduPilot WPNAV_*, in cm), or None."""
         ident = self.identity
-        autopilot = ident.autopilot if ident is not None else P.MAV_AUTOPILOT_PX4
-        accel_name, speed_name = P.LIMIT_PARAMS.get(autopilot,
-                                                    P.LIMIT_PARAMS[P.MAV_AUTOPILOT_PX4])
-        scale = P.LIMIT_PARAM_SCALE.get(autopilot, 1.0)
+        autopilot = ident.autopilot if ident is not None else protocol.MAV_AUTOPILOT_PX4
+        accel_name, speed_name = protocol.LIMIT_PARAMS.get(autopilot,
+                                                    protocol.LIMIT_PARAMS[protocol.MAV_AUTOPILOT_PX4])
+        scale = protocol.LIMIT_PARAM_SCALE.get(autopilot, 1.0)
         accel, speed = self.request_param(accel_name), self.request_param(speed_name)
         if accel is None or speed is None:
             return None
@@ -163,15 +163,15 @@ class Telemetry:
         msg, name = frame.msg, frame.name
         latest = self._latest
         if name == "HEARTBEAT":
-            if msg.type in (P.MAV_TYPE_GCS, P.MAV_TYPE_ONBOARD_CONTROLLER) or \
-                    msg.autopilot == P.MAV_AUTOPILOT_INVALID:
+            if msg.type in (protocol.MAV_TYPE_GCS, protocol.MAV_TYPE_ONBOARD_CONTROLLER) or \
+                    msg.autopilot == protocol.MAV_AUTOPILOT_INVALID:
                 return
             if self.identity is None:
                 self.identity = Identity(frame.sysid, frame.compid, msg.autopilot, msg.type)
-                self.modes = P.mode_map(msg.autopilot)
+                self.modes = protocol.mode_map(msg.autopilot)
             elif frame.sysid != self.identity.sysid:
                 return
-            latest.armed = bool(msg.base_mode & P.MAV_MODE_FLAG_SAFETY_ARMED)
+            latest.armed = bool(msg.base_mode & protocol.MAV_MODE_FLAG_SAFETY_ARMED)
             latest.custom_mode = msg.custom_mode
             latest.mode = self.modes.name_of(msg.custom_mode)
         elif self.identity is None or frame.sysid != self.identity.sysid:
@@ -186,13 +186,14 @@ class Telemetry:
             if self._on_state is not None:
                 self._on_state(st)
         elif name == "EXTENDED_SYS_STATE":
-            latest.landed = msg.landed_state == P.LANDED_ON_GROUND
+            latest.landed = msg.landed_state == protocol.LANDED_ON_GROUND
         elif name == "SYS_STATUS":
-            need = P.SENSOR_GPS
+            need = protocol.SENSOR_GPS
             present = msg.onboard_control_sensors_present
             health = msg.onboard_control_sensors_health
+            prearm = protocol.SENSOR_PREARM_CHECK
             latest.sensors_ok = bool(health & need) and (
-                not present & P.SENSOR_PREARM_CHECK or bool(health & P.SENSOR_PREARM_CHECK))
+                not present & prearm or bool(health & prearm))
         elif name == "HOME_POSITION":
             latest.home_alt_m = msg.altitude / 1000.0
         elif name == "PARAM_VALUE":

@@ -23,7 +23,7 @@ from pymavlink.dialects.v20.common import MAVLink_message as Message  # one mess
 
 from ras_mav.clock import WALL, Clock
 from ras_mav.errors import LinkError
-from ras_mav.link import _protocol as P
+from ras_mav.link import _protocol as protocol
 from ras_mav.link.signing import enable_signing, key_id
 
 
@@ -62,13 +62,13 @@ class Link:
     """A MAVLink 2 connection with a reader thread; thread-safe `send`."""
 
     def __init__(self, url: str, conn: mavutil.mavfile, tap: Tap | None = None,
-                 sysid: int = P.GCS_SYSID, compid: int = P.GCS_COMPID,
+                 sysid: int = protocol.GCS_SYSID, compid: int = protocol.GCS_COMPID,
                  signing_key: bytes | None = None, clock: Clock = WALL) -> None:
         self.url = url
         self.clock = clock
         self._conn = conn
         self._tap = tap
-        self._mav = P.MAVLINK.MAVLink(None, sysid, compid)
+        self._mav = protocol.MAVLINK.MAVLink(None, sysid, compid)
         self._mav.robust_parsing = True
         self.signing_key_id: str | None = None
         if signing_key is not None:
@@ -236,7 +236,7 @@ class Link:
                                    "BAD_DATA", False, False, self._next_rx_index(), None))
         mav.buf = bytearray()
         mav.buf_index = 0
-        mav.expected_length = P.MAVLINK.HEADER_LEN_V1 + 2
+        mav.expected_length = protocol.MAVLINK.HEADER_LEN_V1 + 2
         mav.have_prefix_error = False
 
     def _next_rx_index(self) -> int:
@@ -259,8 +259,8 @@ class Link:
                         msg.get_msgId(), msg.get_type(), _signed(raw), True, index, msg)
 
 
-def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
-              compid: int = P.GCS_COMPID, signing_key: bytes | None = None,
+def open_link(url: str, tap: Tap | None = None, sysid: int = protocol.GCS_SYSID,
+              compid: int = protocol.GCS_COMPID, signing_key: bytes | None = None,
               clock: Clock = WALL) -> Link:
     """Open a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial).
 
@@ -284,7 +284,7 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
 
 def _parse_one(raw: bytes) -> Message | None:
     """The first message in raw bytes, or None if they do not parse."""
-    parser = P.MAVLINK.MAVLink(None, P.GCS_SYSID, P.GCS_COMPID)
+    parser = protocol.MAVLINK.MAVLink(None, protocol.GCS_SYSID, protocol.GCS_COMPID)
     parser.robust_parsing = True
     try:
         msgs = parser.parse_buffer(raw) or []

@@ -35,7 +35,7 @@ from mcap.stream_reader import breakup_chunk
 
 from ras_mav.errors import LogFormatError
 from ras_mav.plan import Plan
-from ras_mav.record import schemas as S
+from ras_mav.record import schemas
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
 
@@ -264,27 +264,27 @@ class _Scan:
             t_mono_ns=d["t_mono_ns"], direction=d["direction"], index=d["index"],
             raw=base64.b64decode(d["raw_b64"]), sysid=d["sysid"], compid=d["compid"],
             seq=d["seq"], msgid=d["msgid"], name=d["name"], signed=d["signed"],
-            crc_ok=d["crc_ok"]) for d in _merged(msgs, S.MAVLINK_RX, S.MAVLINK_TX)]
+            crc_ok=d["crc_ok"]) for d in _merged(msgs, schemas.MAVLINK_RX, schemas.MAVLINK_TX)]
         plan = None
-        if S.ATTACH_PLAN in self.attachments:
+        if schemas.ATTACH_PLAN in self.attachments:
             try:
-                plan = Plan.from_dict(json.loads(self.attachments[S.ATTACH_PLAN]),
-                                      f"{self.path}:{S.ATTACH_PLAN}")
+                plan = Plan.from_dict(json.loads(self.attachments[schemas.ATTACH_PLAN]),
+                                      f"{self.path}:{schemas.ATTACH_PLAN}")
             except (ValueError, Exception) as exc:
-                raise LogFormatError(f"{self.path}: attachment {S.ATTACH_PLAN} is not a plan "
+                raise LogFormatError(f"{self.path}: attachment {schemas.ATTACH_PLAN} is not a plan "
                                      f"({exc})") from None
-        mission = self.attachments.get(S.ATTACH_MISSION)
+        mission = self.attachments.get(schemas.ATTACH_MISSION)
         return FlightLog(
             path=self.path,
             frames=frames,
-            setpoints=_setpoints([m.data for m in msgs.get(S.SETPOINT, [])]),
-            states=_states([m.data for m in msgs.get(S.VEHICLE_STATE, [])]),
+            setpoints=_setpoints([m.data for m in msgs.get(schemas.SETPOINT, [])]),
+            states=_states([m.data for m in msgs.get(schemas.VEHICLE_STATE, [])]),
             plan=plan,
             mission_text=mission.decode("utf-8", "replace") if mission is not None else None,
-            checks=[m.data for m in msgs.get(S.CHECKS, [])],
-            logs=[m.data for m in msgs.get(S.LOG, [])],
+            checks=[m.data for m in msgs.get(schemas.CHECKS, [])],
+            logs=[m.data for m in msgs.get(schemas.LOG, [])],
             phases=[(d["t_mono_ns"], d["phase"], d.get("detail", ""))
-                    for d in (m.data for m in msgs.get(S.PHASE, []))],
+                    for d in (m.data for m in msgs.get(schemas.PHASE, []))],
             metadata=self.metadata,
             attachments=self.attachments,
             messages=msgs,

@@ -21,7 +21,7 @@ from typing import Any, Protocol
 from mcap.writer import CompressionType, Writer
 
 from ras_mav import __version__
-from ras_mav.record import schemas as S
+from ras_mav.record import schemas
 
 _STOP = object()
 
@@ -101,7 +101,7 @@ class Recorder:
         """Log one MAVLink frame: raw on /mavlink/<dir>, decoded on /mavlink/<dir>/<NAME>."""
         self._put(("frame", frame))
 
-    def log(self, text: str, level: int = S.INFO, name: str = "ras-mav",
+    def log(self, text: str, level: int = schemas.INFO, name: str = "ras-mav",
             t_mono_ns: int | None = None) -> None:
         t = time.monotonic_ns() if t_mono_ns is None else t_mono_ns
         self._put(("log", text, level, name, t))
@@ -140,11 +140,11 @@ class Recorder:
         def channel(topic: str) -> int:
             cid = channels.get(topic)
             if cid is None:
-                name = S.schema_name(topic)
+                name = schemas.schema_name(topic)
                 sid = schema_ids.get(name)
                 if sid is None:
                     sid = schema_ids[name] = writer.register_schema(name, "jsonschema",
-                                                                   S.schema_bytes(name))
+                                                                   schemas.schema_bytes(name))
                 cid = channels[topic] = writer.register_channel(topic, "json", sid)
             return cid
 
@@ -183,20 +183,21 @@ class Recorder:
             write(topic, data, t)
         elif kind == "frame":
             f = item[1]
-            write(S.MAVLINK_RX if f.direction == "rx" else S.MAVLINK_TX, {
+            write(schemas.MAVLINK_RX if f.direction == "rx" else schemas.MAVLINK_TX, {
                 "index": f.index, "t_mono_ns": f.t_mono_ns, "direction": f.direction,
                 "raw_b64": base64.b64encode(f.raw).decode(), "len": len(f.raw),
                 "sysid": f.sysid, "compid": f.compid, "seq": f.seq, "msgid": f.msgid,
                 "name": f.name, "signed": f.signed, "crc_ok": f.crc_ok}, f.t_mono_ns)
             fields = f.fields()
             if fields is not None:
-                write(S.decoded_topic(f.direction, f.name),
+                write(schemas.decoded_topic(f.direction, f.name),
                       {"index": f.index, "t_mono_ns": f.t_mono_ns, "seq": f.seq, **fields},
                       f.t_mono_ns)
         elif kind == "log":
             _, text, level, name, t = item
-            write(S.LOG, {"timestamp": S.stamp(t + self.wall_minus_mono_ns), "level": level,
-                          "message": text, "name": name, "file": "", "line": 0}, t)
+            write(schemas.LOG, {"timestamp": schemas.stamp(t + self.wall_minus_mono_ns),
+                                "level": level, "message": text, "name": name, "file": "",
+                                "line": 0}, t)
         elif kind == "attach":
             _, name, data, media_type, t = item
             wall = t + self.wall_minus_mono_ns
