@@ -30,3 +30,13 @@ class FlightResult:
                 "flight_time_s": self.flight_time_s, "interrupted": self.interrupted,
                 "stretch": self.stream.stretch if self.stream else None,
                 "verdict": self.verdict.to_dict() if self.verdict else None}
+
+
+def concluded(completed: bool, reason: str, verdict: Verdict | None) -> tuple[bool, str]:
+    """ok and the one-line reason: a completed flight whose flown track fails the spec
+    is not ok, and says which check failed first."""
+    ok = completed and verdict is not None and verdict.ok
+    if completed and verdict is not None and not verdict.ok:
+        fv = verdict.first_violation
+        reason = f"flown track fails the spec: {fv.name} ({fv.detail})" if fv else reason
+    return ok, reason

@@ -58,6 +58,31 @@ Tap = Callable[[MavFrame], None]  # sees every frame in and out (the recorder)
 Subscriber = Callable[[MavFrame], None]  # sees every frame received (reader thread)
 
 
+class _Subscribers:
+    """Thread-safe fan-out of received frames."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._subs: list[Subscriber] = []
+
+    def add(self, callback: Subscriber) -> Callable[[], None]:
+        with self._lock:
+            self._subs.append(callback)
+
+        def remove() -> None:
+            with self._lock:
+                if callback in self._subs:
+                    self._subs.remove(callback)
+
+        return remove
+
+    def deliver(self, frame: MavFrame) -> None:
+        with self._lock:
+            subs = list(self._subs)
+        for cb in subs:
+            cb(frame)
+
+
 class Link:
     """A MAVLink 2 connection with a reader thread; thread-safe `send`."""
 
@@ -81,8 +106,7 @@ class Link:
         udp = isinstance(conn, mavutil.mavudp)
         self._conn_lock: AbstractContextManager[Any] = (
             threading.Lock() if udp else contextlib.nullcontext())
-        self._subs_lock = threading.Lock()
-        self._subs: list[Subscriber] = []
+        self._subs = _Subscribers()
         self._stop = threading.Event()
         self._rx_index = 0
         self._tx_index = 0
@@ -103,15 +127,7 @@ class Link:
         with self._send_lock:
             buf = bytes(msg.pack(self._mav))
             self._mav.seq = (self._mav.seq + 1) % 256  # pack() does not advance it; send() does
-            with self._conn_lock:
-                self._conn.write(buf)
-            t = self.clock.monotonic_ns()
-            hdr = msg.get_header()
-            frame = MavFrame(t, "tx", buf, hdr.srcSystem, hdr.srcComponent, hdr.seq,
-                             msg.get_msgId(), msg.get_type(), _signed(buf), True,
-                             self._tx_index, msg)
-            self._tx_index += 1
-            self.tx_count += 1
+            frame = self._write(buf, msg)
         self._deliver(frame)
         return frame
 
@@ -120,35 +136,24 @@ class Link:
         frame (parsed where they parse, BAD_DATA where they do not)."""
         buf = bytes(buf)
         with self._send_lock:
-            with self._conn_lock:
-                self._conn.write(buf)
-            t = self.clock.monotonic_ns()
-            msg = _parse_one(buf)
-            if msg is None:
-                frame = MavFrame(t, "tx", buf, 0, 0, 0, -1, "BAD_DATA", False, False,
-                                 self._tx_index)
-            else:
-                h = msg.get_header()
-                frame = MavFrame(t, "tx", buf, h.srcSystem, h.srcComponent, h.seq,
-                                 msg.get_msgId(), msg.get_type(), msg.get_signed(), True,
-                                 self._tx_index, msg)
-            self._tx_index += 1
-            self.tx_count += 1
+            frame = self._write(buf, _parse_one(buf))
         self._deliver(frame)
+        return frame
+
+    def _write(self, buf: bytes, msg: Message | None) -> MavFrame:
+        """Write buf (the send lock held) and stamp its frame right after the bytes left."""
+        with self._conn_lock:
+            self._conn.write(buf)
+        frame = _frame_of(self.clock.monotonic_ns(), "tx", buf, msg, self._tx_index)
+        self._tx_index += 1
+        self.tx_count += 1
         return frame
 
     # -- receiving -----------------------------------------------------------------------
     def subscribe(self, callback: Subscriber) -> Callable[[], None]:
-        """Call `callback(frame)` for every received frame (on the reader thread)."""
-        with self._subs_lock:
-            self._subs.append(callback)
-
-        def unsubscribe() -> None:
-            with self._subs_lock:
-                if callback in self._subs:
-                    self._subs.remove(callback)
-
-        return unsubscribe
+        """Call `callback(frame)` for every received frame (on the reader thread); returns
+        the function that unsubscribes it."""
+        return self._subs.add(callback)
 
     def wait_for(self, predicate: Callable[[MavFrame], bool], timeout_s: float,
                  send: Message | None = None) -> MavFrame | None:
@@ -195,21 +200,13 @@ class Link:
         if self._tap is not None:
             self._tap(frame)
         if frame.direction == "rx":
-            with self._subs_lock:
-                subs = list(self._subs)
-            for cb in subs:
-                cb(frame)
+            self._subs.deliver(frame)
 
     def _read_loop(self) -> None:
         conn = self._conn
         while not self._stop.is_set():
             try:
-                ready = conn.select(0.05) if getattr(conn, "fd", None) is not None else True
-                if ready:
-                    with self._conn_lock:
-                        data = conn.recv()
-                else:
-                    data = b""
+                data = _read_once(conn, self._conn_lock)
             except (OSError, ValueError) as exc:
                 if self._stop.is_set():
                     return
@@ -221,23 +218,17 @@ class Link:
                     self.clock.sleep(0.005)
                 continue
             t = self.clock.monotonic_ns()
-            data = data.encode("latin-1") if isinstance(data, str) else bytes(data)
             if self._datagrams:
                 self._reset_parser()
             for msg in self._mav.parse_buffer(data) or []:
                 self._deliver(self._rx_frame(msg, t))
 
     def _reset_parser(self) -> None:
-        mav = self._mav
-        if mav.buf_len() > 0:
-            leftover = bytes(mav.buf[mav.buf_index:])
+        leftover = _drop_partial(self._mav)
+        if leftover:
             self.bad_count += 1
-            self._deliver(MavFrame(self.clock.monotonic_ns(), "rx", leftover, 0, 0, 0, -1,
-                                   "BAD_DATA", False, False, self._next_rx_index(), None))
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = protocol.MAVLINK.HEADER_LEN_V1 + 2
-        mav.have_prefix_error = False
+            self._deliver(_frame_of(self.clock.monotonic_ns(), "rx", leftover, None,
+                                    self._next_rx_index()))
 
     def _next_rx_index(self) -> int:
         index = self._rx_index
@@ -247,16 +238,10 @@ class Link:
     def _rx_frame(self, msg: Message, t: int) -> MavFrame:
         self.last_rx_mono_ns = t
         self.rx_count += 1
-        index = self._rx_index
-        self._rx_index += 1
-        if msg.get_type() == "BAD_DATA":
-            self.bad_count += 1
-            return MavFrame(t, "rx", bytes(msg.data), 0, 0, 0, -1, "BAD_DATA", False, False,
-                            index, msg)
-        hdr = msg.get_header()
-        raw = bytes(msg.get_msgbuf())
-        return MavFrame(t, "rx", raw, hdr.srcSystem, hdr.srcComponent, hdr.seq,
-                        msg.get_msgId(), msg.get_type(), _signed(raw), True, index, msg)
+        bad = msg.get_type() == "BAD_DATA"
+        self.bad_count += int(bad)
+        raw = bytes(msg.data) if bad else bytes(msg.get_msgbuf())
+        return _frame_of(t, "rx", raw, msg, self._next_rx_index())
 
 
 def open_link(url: str, tap: Tap | None = None, sysid: int = protocol.GCS_SYSID,
@@ -280,6 +265,37 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = protocol.GCS_SYSID,
     except (OSError, ValueError, OverflowError, ImportError) as exc:
         raise LinkError(f"{url}: cannot open ({_reason(exc)})") from None
     return Link(url, conn, tap, sysid, compid, signing_key, clock)
+
+
+def _frame_of(t_ns: int, direction: str, raw: bytes, msg: Message | None,
+              index: int) -> MavFrame:
+    """The frame of raw bytes and their parsed message (None or BAD_DATA: did not parse)."""
+    if msg is None or msg.get_type() == "BAD_DATA":
+        return MavFrame(t_ns, direction, raw, 0, 0, 0, -1, "BAD_DATA", False, False, index, msg)
+    h = msg.get_header()
+    return MavFrame(t_ns, direction, raw, h.srcSystem, h.srcComponent, h.seq, msg.get_msgId(),
+                    msg.get_type(), _signed(raw), True, index, msg)
+
+
+def _read_once(conn: mavutil.mavfile, lock: AbstractContextManager[Any]) -> bytes:
+    """The bytes that arrived (one datagram on UDP), b"" if none within 50 ms."""
+    if getattr(conn, "fd", None) is not None and not conn.select(0.05):
+        return b""
+    with lock:
+        data = conn.recv()
+    if not data:
+        return b""
+    return data.encode("latin-1") if isinstance(data, str) else bytes(data)
+
+
+def _drop_partial(mav: Any) -> bytes:
+    """Empty pymavlink's parser buffer (a datagram ended); the bytes left in it."""
+    leftover = bytes(mav.buf[mav.buf_index:]) if mav.buf_len() > 0 else b""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = protocol.MAVLINK.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
+    return leftover
 
 
 def _parse_one(raw: bytes) -> Message | None:
