@@ -64,6 +64,17 @@ def _settled_at(pos_ned_m: np.ndarray) -> Callable[[VehicleState], bool]:
                            and np.linalg.norm(st.vel_ned_mps) < 0.05)
 
 
+def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopics,
+                   v: Vehicle) -> Verdict | None:
+    """The one flown verdict on the recorded states, written to the log's /check/results."""
+    verdict = judge_flight(m, topics.states, v.t0_s, s.duration_s + m.flight.stay_s,
+                           plan.tau_s * s.stretch, stretch=s.stretch,
+                           max_track_error_m=v.watchdog.max_track_error_m)
+    if verdict is not None:
+        topics.flown_verdict(verdict)
+    return verdict
+
+
 class _Flight:
     def __init__(self, mission: Mission, plan: Plan, link: Link, rec: Recorder, hold: bool,
                  speed: float | None, progress: Callable[[str], None] | None,
@@ -105,12 +116,16 @@ class _Flight:
         finally:
             heartbeat.stop()
             self.v.close()
-        verdict = self._flown_verdict() if self.stream is not None else None
+        verdict = None
+        if self.stream is not None and self.phase not in _BEFORE_STREAM:
+            verdict = _flown_verdict(self.m, self.plan, self.stream, self.topics, self.v)
         ok, reason = concluded(completed, reason, verdict)
         persona = self.tel.identity.persona if self.tel.identity else ""
+        states, t0 = self.topics.states, self.v.t0_s
+        flight_s = max(0.0, states[-1].t_s - t0) if states and self.stream else 0.0
         return FlightResult(ok, completed, reason, verdict, self.stream, persona,
                             self.v.watchdog.max_track_error_m, self.off.skipped,
-                            list(self.off.send_mono_ns), self._flight_time_s(), interrupted)
+                            list(self.off.send_mono_ns), flight_s, interrupted)
 
     # -- the phases ----------------------------------------------------------------------
     def _connect(self) -> None:
@@ -212,20 +227,3 @@ class _Flight:
 
     def _tick(self) -> None:
         self.progress(progress_line(self.phase, self.tel.state, self.v.t0_s, self.m))
-
-    # -- the verdict ---------------------------------------------------------------------
-    def _flight_time_s(self) -> float:
-        states = self.topics.states
-        return max(0.0, states[-1].t_s - self.v.t0_s) if states and self.stream else 0.0
-
-    def _flown_verdict(self) -> Verdict | None:
-        if self.phase in _BEFORE_STREAM:
-            return None
-        s = self._compiled()
-        v = judge_flight(self.m, self.topics.states, self.v.t0_s,
-                         s.duration_s + self.m.flight.stay_s, self.plan.tau_s * s.stretch,
-                         stretch=s.stretch,
-                         max_track_error_m=self.v.watchdog.max_track_error_m)
-        if v is not None:
-            self.topics.flown_verdict(v)
-        return v
