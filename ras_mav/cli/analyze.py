@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="compare the metrics and overlay the flown path of another log")
     p.add_argument("--salvage", metavar="OUT.mcap",
                    help="write the recoverable part of a damaged log as a complete file")
-    p.add_argument("--threshold", type=float, default=report.M.TRACK_THRESHOLD_M,
+    p.add_argument("--threshold", type=float, default=report.metrics.TRACK_THRESHOLD_M,
                    metavar="M", help="tracking error threshold, m (default 0.1)")
     p.set_defaults(run=run)
 
@@ -71,10 +71,10 @@ def run(args: argparse.Namespace) -> int:
         n = export.write_tlog(log, args.tlog)
         print(f"analyze: {args.tlog}: {n} frames", file=sys.stderr)
     if args.json:
-        out = rep.to_dict()
+        doc = rep.to_dict()
         if comparison is not None:
-            out["baseline"] = {"log": args.baseline, "metrics": comparison}
-        print_json(out)
+            doc["baseline"] = {"log": args.baseline, "metrics": comparison}
+        print_json(doc)
     else:
         sys.stdout.write(report.markdown(rep, comparison))
     return 0 if rep.ok else 1

@@ -4,22 +4,26 @@ mavutil is used only as the byte transport (its URL forms: udpin:, udpout:, tcp:
 device[,baud]); packing and parsing use an explicit MAVLink 2 `common` dialect object, so no
 environment variable or module global decides the wire version. A reader thread parses
 incoming bytes; every frame in and out becomes a MavFrame handed to the `tap` (the
-recorder) and to subscribers. Send times are taken right after the bytes leave.
+recorder) and to subscribers. Send times are taken right after the bytes leave, on the
+injected Clock. The dialect object is private to `ras_mav.link`: the facades (action,
+offboard, telemetry, heartbeat) encode every message ras-mav sends.
 """
 
 from __future__ import annotations
 
 import contextlib
 import threading
-import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink import mavutil
+from pymavlink.dialects.v20.common import MAVLink_message as Message  # one message
 
+from ras_mav.clock import WALL, Clock
 from ras_mav.errors import LinkError
-from ras_mav.link import _protocol as P
+from ras_mav.link import _protocol as protocol
 from ras_mav.link.signing import enable_signing, key_id
 
 
@@ -38,7 +42,8 @@ class MavFrame:
     signed: bool
     crc_ok: bool
     index: int = 0  # per-direction counter, ties decoded messages and setpoints to it
-    msg: Any = field(default=None, repr=False, compare=False)  # the pymavlink message
+    # The parsed pymavlink Message; None only for bytes that did not parse (crc_ok False).
+    msg: Any = field(default=None, repr=False, compare=False)
 
     def fields(self) -> dict[str, Any] | None:
         """Decoded fields (pymavlink's to_dict without its type tag), or None if unparsed."""
@@ -49,19 +54,46 @@ class MavFrame:
         return d
 
 
-Tap = Callable[[MavFrame], None]
+Tap = Callable[[MavFrame], None]  # sees every frame in and out (the recorder)
+Subscriber = Callable[[MavFrame], None]  # sees every frame received (reader thread)
+
+
+class _Subscribers:
+    """Thread-safe fan-out of received frames."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._subs: list[Subscriber] = []
+
+    def add(self, callback: Subscriber) -> Callable[[], None]:
+        with self._lock:
+            self._subs.append(callback)
+
+        def remove() -> None:
+            with self._lock:
+                if callback in self._subs:
+                    self._subs.remove(callback)
+
+        return remove
+
+    def deliver(self, frame: MavFrame) -> None:
+        with self._lock:
+            subs = list(self._subs)
+        for cb in subs:
+            cb(frame)
 
 
 class Link:
     """A MAVLink 2 connection with a reader thread; thread-safe `send`."""
 
-    def __init__(self, url: str, conn: Any, tap: Tap | None = None,
-                 sysid: int = P.GCS_SYSID, compid: int = P.GCS_COMPID,
-                 signing_key: bytes | None = None) -> None:
+    def __init__(self, url: str, conn: mavutil.mavfile, tap: Tap | None = None,
+                 sysid: int = protocol.GCS_SYSID, compid: int = protocol.GCS_COMPID,
+                 signing_key: bytes | None = None, clock: Clock = WALL) -> None:
         self.url = url
+        self.clock = clock
         self._conn = conn
         self._tap = tap
-        self._mav = P.MAVLINK.MAVLink(None, sysid, compid)
+        self._mav = protocol.MAVLINK.MAVLink(None, sysid, compid)
         self._mav.robust_parsing = True
         self.signing_key_id: str | None = None
         if signing_key is not None:
@@ -72,9 +104,9 @@ class Link:
         # in write(); without one lock around both, a datagram from a new address during a
         # send raised "Set changed size during iteration" (seen under the fuzz campaign).
         udp = isinstance(conn, mavutil.mavudp)
-        self._conn_lock: Any = threading.Lock() if udp else contextlib.nullcontext()
-        self._subs_lock = threading.Lock()
-        self._subs: list[Callable[[MavFrame], None]] = []
+        self._conn_lock: AbstractContextManager[Any] = (
+            threading.Lock() if udp else contextlib.nullcontext())
+        self._subs = _Subscribers()
         self._stop = threading.Event()
         self._rx_index = 0
         self._tx_index = 0
@@ -90,49 +122,41 @@ class Link:
         self._thread.start()
 
     # -- sending -------------------------------------------------------------------------
-    @property
-    def mav(self) -> Any:
-        """The dialect object, for its `*_encode` methods."""
-        return self._mav
-
-    def send(self, msg: Any) -> MavFrame:
+    def send(self, msg: Message) -> MavFrame:
         """Pack and send one message; returns its frame with the send time."""
         with self._send_lock:
             buf = bytes(msg.pack(self._mav))
             self._mav.seq = (self._mav.seq + 1) % 256  # pack() does not advance it; send() does
-            with self._conn_lock:
-                self._conn.write(buf)
-            t = time.monotonic_ns()
-            hdr = msg.get_header()
-            frame = MavFrame(t, "tx", buf, hdr.srcSystem, hdr.srcComponent, hdr.seq,
-                             msg.get_msgId(), msg.get_type(), _signed(buf), True,
-                             self._tx_index, msg)
-            self._tx_index += 1
-            self.tx_count += 1
+            frame = self._write(buf, msg)
         self._deliver(frame)
         return frame
 
-    def send_raw(self, buf: bytes) -> None:
-        """Write bytes as they are (a replay of recorded frames); the tap is not called."""
-        with self._send_lock, self._conn_lock:
-            self._conn.write(bytes(buf))
-            self.tx_count += 1
+    def send_raw(self, buf: bytes) -> MavFrame:
+        """Write bytes as they are (a replay of recorded frames); the tap gets them as a tx
+        frame (parsed where they parse, BAD_DATA where they do not)."""
+        buf = bytes(buf)
+        with self._send_lock:
+            frame = self._write(buf, _parse_one(buf))
+        self._deliver(frame)
+        return frame
+
+    def _write(self, buf: bytes, msg: Message | None) -> MavFrame:
+        """Write buf (the send lock held) and stamp its frame right after the bytes left."""
+        with self._conn_lock:
+            self._conn.write(buf)
+        frame = _frame_of(self.clock.monotonic_ns(), "tx", buf, msg, self._tx_index)
+        self._tx_index += 1
+        self.tx_count += 1
+        return frame
 
     # -- receiving -----------------------------------------------------------------------
-    def subscribe(self, callback: Callable[[MavFrame], None]) -> Callable[[], None]:
-        """Call `callback(frame)` for every received frame (on the reader thread)."""
-        with self._subs_lock:
-            self._subs.append(callback)
-
-        def unsubscribe() -> None:
-            with self._subs_lock:
-                if callback in self._subs:
-                    self._subs.remove(callback)
-
-        return unsubscribe
+    def subscribe(self, callback: Subscriber) -> Callable[[], None]:
+        """Call `callback(frame)` for every received frame (on the reader thread); returns
+        the function that unsubscribes it."""
+        return self._subs.add(callback)
 
     def wait_for(self, predicate: Callable[[MavFrame], bool], timeout_s: float,
-                 send: Any = None) -> MavFrame | None:
+                 send: Message | None = None) -> MavFrame | None:
         """The first received frame for which `predicate` holds, or None after timeout_s.
 
         With `send`, that message is sent after subscribing, so a fast answer is not missed."""
@@ -148,7 +172,7 @@ class Link:
         try:
             if send is not None:
                 self.send(send)
-            event.wait(timeout_s)
+            self.clock.wait(event, timeout_s)
         finally:
             unsubscribe()
         return found[0] if found else None
@@ -156,7 +180,7 @@ class Link:
     def silent_for_s(self) -> float:
         """Seconds since the last received frame (inf if none yet)."""
         last = self.last_rx_mono_ns
-        return float("inf") if last is None else (time.monotonic_ns() - last) / 1e9
+        return float("inf") if last is None else (self.clock.monotonic_ns() - last) / 1e9
 
     def close(self) -> None:
         self._stop.set()
@@ -176,72 +200,53 @@ class Link:
         if self._tap is not None:
             self._tap(frame)
         if frame.direction == "rx":
-            with self._subs_lock:
-                subs = list(self._subs)
-            for cb in subs:
-                cb(frame)
+            self._subs.deliver(frame)
 
     def _read_loop(self) -> None:
         conn = self._conn
         while not self._stop.is_set():
             try:
-                ready = conn.select(0.05) if getattr(conn, "fd", None) is not None else True
-                if ready:
-                    with self._conn_lock:
-                        data = conn.recv()
-                else:
-                    data = b""
+                data = _read_once(conn, self._conn_lock)
             except (OSError, ValueError) as exc:
                 if self._stop.is_set():
                     return
                 self.read_error = str(exc)
-                time.sleep(0.05)
+                self.clock.sleep(0.05)
                 continue
             if not data:
                 if getattr(conn, "fd", None) is None:
-                    time.sleep(0.005)
+                    self.clock.sleep(0.005)
                 continue
-            t = time.monotonic_ns()
-            data = data.encode("latin-1") if isinstance(data, str) else bytes(data)
+            t = self.clock.monotonic_ns()
             if self._datagrams:
                 self._reset_parser()
             for msg in self._mav.parse_buffer(data) or []:
                 self._deliver(self._rx_frame(msg, t))
 
     def _reset_parser(self) -> None:
-        mav = self._mav
-        if mav.buf_len() > 0:
-            leftover = bytes(mav.buf[mav.buf_index:])
+        leftover = _drop_partial(self._mav)
+        if leftover:
             self.bad_count += 1
-            self._deliver(MavFrame(time.monotonic_ns(), "rx", leftover, 0, 0, 0, -1,
-                                   "BAD_DATA", False, False, self._next_rx_index(), None))
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = P.MAVLINK.HEADER_LEN_V1 + 2
-        mav.have_prefix_error = False
+            self._deliver(_frame_of(self.clock.monotonic_ns(), "rx", leftover, None,
+                                    self._next_rx_index()))
 
     def _next_rx_index(self) -> int:
         index = self._rx_index
         self._rx_index += 1
         return index
 
-    def _rx_frame(self, msg: Any, t: int) -> MavFrame:
+    def _rx_frame(self, msg: Message, t: int) -> MavFrame:
         self.last_rx_mono_ns = t
         self.rx_count += 1
-        index = self._rx_index
-        self._rx_index += 1
-        if msg.get_type() == "BAD_DATA":
-            self.bad_count += 1
-            return MavFrame(t, "rx", bytes(msg.data), 0, 0, 0, -1, "BAD_DATA", False, False,
-                            index, msg)
-        hdr = msg.get_header()
-        raw = bytes(msg.get_msgbuf())
-        return MavFrame(t, "rx", raw, hdr.srcSystem, hdr.srcComponent, hdr.seq,
-                        msg.get_msgId(), msg.get_type(), _signed(raw), True, index, msg)
+        bad = msg.get_type() == "BAD_DATA"
+        self.bad_count += int(bad)
+        raw = bytes(msg.data) if bad else bytes(msg.get_msgbuf())
+        return _frame_of(t, "rx", raw, msg, self._next_rx_index())
 
 
-def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
-              compid: int = P.GCS_COMPID, signing_key: bytes | None = None) -> Link:
+def open_link(url: str, tap: Tap | None = None, sysid: int = protocol.GCS_SYSID,
+              compid: int = protocol.GCS_COMPID, signing_key: bytes | None = None,
+              clock: Clock = WALL) -> Link:
     """Open a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial).
 
     With `signing_key` every frame sent is signed and unsigned or wrongly signed frames
@@ -259,7 +264,49 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
                                           autoreconnect=False, retries=0)
     except (OSError, ValueError, OverflowError, ImportError) as exc:
         raise LinkError(f"{url}: cannot open ({_reason(exc)})") from None
-    return Link(url, conn, tap, sysid, compid, signing_key)
+    return Link(url, conn, tap, sysid, compid, signing_key, clock)
+
+
+def _frame_of(t_ns: int, direction: str, raw: bytes, msg: Message | None,
+              index: int) -> MavFrame:
+    """The frame of raw bytes and their parsed message (None or BAD_DATA: did not parse)."""
+    if msg is None or msg.get_type() == "BAD_DATA":
+        return MavFrame(t_ns, direction, raw, 0, 0, 0, -1, "BAD_DATA", False, False, index, msg)
+    h = msg.get_header()
+    return MavFrame(t_ns, direction, raw, h.srcSystem, h.srcComponent, h.seq, msg.get_msgId(),
+                    msg.get_type(), _signed(raw), True, index, msg)
+
+
+def _read_once(conn: mavutil.mavfile, lock: AbstractContextManager[Any]) -> bytes:
+    """The bytes that arrived (one datagram on UDP), b"" if none within 50 ms."""
+    if getattr(conn, "fd", None) is not None and not conn.select(0.05):
+        return b""
+    with lock:
+        data = conn.recv()
+    if not data:
+        return b""
+    return data.encode("latin-1") if isinstance(data, str) else bytes(data)
+
+
+def _drop_partial(mav: Any) -> bytes:
+    """Empty pymavlink's parser buffer (a datagram ended); the bytes left in it."""
+    leftover = bytes(mav.buf[mav.buf_index:]) if mav.buf_len() > 0 else b""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = protocol.MAVLINK.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
+    return leftover
+
+
+def _parse_one(raw: bytes) -> Message | None:
+    """The first message in raw bytes, or None if they do not parse."""
+    parser = protocol.MAVLINK.MAVLink(None, protocol.GCS_SYSID, protocol.GCS_COMPID)
+    parser.robust_parsing = True
+    try:
+        msgs = parser.parse_buffer(raw) or []
+    except Exception:  # an unparsable recorded frame is still re-sent as bytes
+        return None
+    return msgs[0] if msgs and msgs[0].get_type() != "BAD_DATA" else None
 
 
 def _signed(raw: bytes) -> bool:
