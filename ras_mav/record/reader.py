@@ -15,11 +15,13 @@ import io
 import json
 import struct
 import zlib
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import orjson
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -31,7 +33,7 @@ from mcap.records import (
     Metadata,
     Schema,
 )
-from mcap.stream_reader import breakup_chunk
+from mcap.stream_reader import get_chunk_data_stream
 
 from ras_mav.errors import LogFormatError
 from ras_mav.plan import Plan
@@ -107,7 +109,8 @@ class FlightLog:
     - phases: (t_mono_ns, phase, detail) for each flight phase entered.
     - metadata: name -> {key: value} (run facts: version, endpoint, autopilot, start time).
     - attachments: name -> bytes.
-    - messages: topic -> [LoggedMessage] for every JSON message, decoded MAVLink included.
+    - messages: topic -> [LoggedMessage] for every JSON message, decoded MAVLink included;
+      each topic is decoded on first access (most analysis steps need few topics).
     - truncated: the file has no footer (the writer was killed); truncated_after_ns is the
       last recovered log time (wall ns), and chunks the number of complete chunks read.
     """
@@ -123,7 +126,7 @@ class FlightLog:
     phases: list[tuple[int, str, str]]
     metadata: dict[str, dict[str, str]]
     attachments: dict[str, bytes]
-    messages: dict[str, list[LoggedMessage]] = field(repr=False)
+    messages: Mapping[str, list[LoggedMessage]] = field(repr=False)
     truncated: bool = False
     truncated_after_ns: int | None = None
     chunks: int = 0
@@ -173,7 +176,7 @@ class _Scan:
         self.path = path
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
-        self.messages: dict[str, list[LoggedMessage]] = {}
+        self.messages = LazyTopics(path)
         self.attachments: dict[str, bytes] = {}
         self.metadata: dict[str, dict[str, str]] = {}
         self.footer = False
@@ -223,7 +226,7 @@ class _Scan:
             if len(chunk.data) != len(body) - (8 * 4 + 4 + 4 + len(chunk.compression)):
                 raise ValueError("chunk length")
             try:
-                inner = breakup_chunk(chunk, validate_crc=True)
+                inner = list(_chunk_records(chunk))
             except Exception:
                 raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {self.chunks + 1} "
                                      "fails its CRC or does not decompress") from None
@@ -232,8 +235,8 @@ class _Scan:
                     self.schemas[rec.id] = rec
                 elif isinstance(rec, Channel):
                     self.channels[rec.id] = rec
-                elif isinstance(rec, Message):
-                    self.message(rec)
+                else:
+                    self.raw_message(*rec)
             self.chunks += 1
         elif opcode == Opcode.ATTACHMENT:
             a = Attachment.read(stream)
@@ -251,12 +254,14 @@ class _Scan:
             raise ValueError(f"unknown opcode 0x{opcode:02x}")
 
     def message(self, m: Message) -> None:
-        ch = self.channels.get(m.channel_id)
+        self.raw_message(m.channel_id, m.log_time, m.data)
+
+    def raw_message(self, channel_id: int, log_time: int, data: bytes) -> None:
+        ch = self.channels.get(channel_id)
         if ch is None:
-            raise ValueError(f"message on unknown channel {m.channel_id}")
-        data = json.loads(m.data) if ch.message_encoding == "json" else {"_raw": m.data}
-        self.messages.setdefault(ch.topic, []).append(LoggedMessage(m.log_time, data))
-        self.last_ns = m.log_time if self.last_ns is None else max(self.last_ns, m.log_time)
+            raise ValueError(f"message on unknown channel {channel_id}")
+        self.messages.add(ch.topic, ch.message_encoding == "json", log_time, data)
+        self.last_ns = log_time if self.last_ns is None else max(self.last_ns, log_time)
 
     def result(self) -> FlightLog:
         msgs = self.messages
@@ -294,7 +299,80 @@ class _Scan:
         )
 
 
-def _merged(msgs: dict[str, list[LoggedMessage]], *topics: str) -> list[dict[str, Any]]:
+class LazyTopics(Mapping[str, list[LoggedMessage]]):
+    """topic -> [LoggedMessage], each topic's JSON decoded (orjson) when first looked up.
+
+    A message that is not JSON raises LogFormatError (one line) at that lookup."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._raw: dict[str, list[tuple[int, bytes]]] = {}
+        self._binary: set[str] = set()
+        self._decoded: dict[str, list[LoggedMessage]] = {}
+
+    def add(self, topic: str, is_json: bool, log_time: int, data: bytes) -> None:
+        rows = self._raw.get(topic)
+        if rows is None:
+            rows = self._raw[topic] = []
+            if not is_json:
+                self._binary.add(topic)
+        rows.append((log_time, data))
+
+    def __getitem__(self, topic: str) -> list[LoggedMessage]:
+        done = self._decoded.get(topic)
+        if done is not None:
+            return done
+        rows = self._raw[topic]
+        if topic in self._binary:
+            done = [LoggedMessage(t, {"_raw": d}) for t, d in rows]
+        else:
+            loads = orjson.loads
+            try:
+                done = [LoggedMessage(t, loads(d)) for t, d in rows]
+            except orjson.JSONDecodeError as exc:
+                raise LogFormatError(f"{self.path}: damaged MCAP file: a message on {topic} "
+                                     f"is not JSON ({exc})") from None
+        self._decoded[topic] = done
+        rows.clear()
+        return done
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._raw)
+
+    def __len__(self) -> int:
+        return len(self._raw)
+
+    def __contains__(self, topic: object) -> bool:
+        return topic in self._raw
+
+
+_MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+def _chunk_records(chunk: Chunk) -> Iterator[Schema | Channel | tuple[int, int, bytes]]:
+    """A chunk's records: Schema, Channel, and messages as (channel_id, log_time_ns, data).
+
+    Decompression and CRC are mcap's; messages are cut out with one struct call each (the
+    per-field reads of mcap.records.Message were a third of the load time)."""
+    stream, length = get_chunk_data_stream(chunk, validate_crc=True)
+    blob = stream.read(length)
+    pos = 0
+    unpack_head, msg_head = struct.Struct("<BQ").unpack_from, _MSG_HEAD.unpack_from
+    while pos < length:
+        opcode, size = unpack_head(blob, pos)
+        body, pos = pos + 9, pos + 9 + size
+        if pos > length:
+            raise ValueError("chunk record runs past the chunk")
+        if opcode == Opcode.MESSAGE:
+            channel_id, _, log_time, _ = msg_head(blob, body)
+            yield channel_id, log_time, blob[body + _MSG_HEAD.size:pos]
+        elif opcode == Opcode.SCHEMA:
+            yield Schema.read(ReadDataStream(io.BytesIO(blob[body:pos])))
+        elif opcode == Opcode.CHANNEL:
+            yield Channel.read(ReadDataStream(io.BytesIO(blob[body:pos])))
+
+
+def _merged(msgs: Mapping[str, list[LoggedMessage]], *topics: str) -> list[dict[str, Any]]:
     rows = [m for t in topics for m in msgs.get(t, [])]
     rows.sort(key=lambda m: (m.data["t_mono_ns"], m.data["direction"], m.data["index"]))
     return [m.data for m in rows]

@@ -2,15 +2,20 @@
 
 Every channel uses `jsonschema` schemas and `json` messages. Foxglove's well-known types keep
 their `foxglove.*` names so that its 3D, Map, Plot and Log panels show them without set-up;
-ras-mav's own types are named `ras_mav.*`. Frames: `local_ned` is the vehicle's local NED
-frame (metres); `/tf` places it under `world` (x east, y north, z up) and puts `base_link` at
-the vehicle. Times inside messages are the ground's monotonic clock (`t_mono_ns`) unless
+their schemas are Foxglove's own, vendored unchanged from `@foxglove/schemas`
+(foxglove_schemas/, pinned in its README) and written as the channels' schemas, so a viewer
+that trusts the schema accepts every message. ras-mav's own types are named `ras_mav.*`.
+Frames: `local_ned` is the vehicle's local NED frame (metres); `/tf` places it under `world`
+(x east, y north, z up) and puts `base_link` at the vehicle (the recorder derives that
+transform from each /vehicle/pose, and /vehicle/fix from each GLOBAL_POSITION_INT).
+Times inside messages are the ground's monotonic clock (`t_mono_ns`) unless
 named otherwise; MCAP log times are wall-clock ns (start metadata has the offset).
 """
 
 from __future__ import annotations
 
 import json
+from importlib import resources
 from typing import Any
 
 MAVLINK_RX = "/mavlink/rx"
@@ -20,6 +25,7 @@ PLAN_PATH = "/plan/path"
 SETPOINT = "/setpoint/compiled"
 VEHICLE_STATE = "/vehicle/state"
 VEHICLE_POSE = "/vehicle/pose"
+VEHICLE_FIX = "/vehicle/fix"
 TF = "/tf"
 FIELD = "/field/obstacles"
 CHECKS = "/check/results"
@@ -44,12 +50,16 @@ _INT = {"type": "integer"}
 _STR = {"type": "string"}
 _BOOL = {"type": "boolean"}
 _VEC3 = {"type": "array", "items": _NUM, "minItems": 3, "maxItems": 3}
-_TIME = {"type": "object", "title": "time", "properties": {"sec": _INT, "nsec": _INT}}
-_XYZ = {"type": "object", "properties": {"x": _NUM, "y": _NUM, "z": _NUM}}
-_QUAT = {"type": "object", "properties": {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM}}
-_POSE = {"type": "object", "title": "foxglove.Pose", "properties": {"position": _XYZ,
-                                                                     "orientation": _QUAT}}
-_COLOR = {"type": "object", "properties": {"r": _NUM, "g": _NUM, "b": _NUM, "a": _NUM}}
+
+FOXGLOVE_SCHEMAS_VERSION = "2.1.0"  # @foxglove/schemas on npm; see foxglove_schemas/README.md
+FOXGLOVE_TYPES = ("Log", "PoseInFrame", "PosesInFrame", "FrameTransform", "SceneUpdate",
+                  "LocationFix")
+
+
+def foxglove_schema(name: str) -> dict[str, Any]:
+    """Foxglove's published JSON schema of `foxglove.<Type>`, as vendored."""
+    text = resources.files("ras_mav.record").joinpath(f"foxglove_schemas/{name}.json")
+    return dict(json.loads(text.read_text(encoding="utf-8")))
 
 
 def _obj(title: str, props: dict[str, Any], description: str = "") -> dict[str, Any]:
@@ -95,27 +105,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     },
     "ras_mav.Phase": _obj("ras_mav.Phase", {"t_mono_ns": _INT, "phase": _STR, "detail": _STR},
                           "The executive entered a flight phase."),
-    "foxglove.Log": _obj("foxglove.Log", {
-        "timestamp": _TIME, "level": _INT, "message": _STR, "name": _STR, "file": _STR,
-        "line": _INT,
-    }, "A log message"),
-    "foxglove.PoseInFrame": _obj("foxglove.PoseInFrame", {
-        "timestamp": _TIME, "frame_id": _STR, "pose": _POSE}, "A timestamped pose"),
-    "foxglove.PosesInFrame": _obj("foxglove.PosesInFrame", {
-        "timestamp": _TIME, "frame_id": _STR, "poses": {"type": "array", "items": _POSE}},
-        "An array of timestamped poses"),
-    "foxglove.FrameTransform": _obj("foxglove.FrameTransform", {
-        "timestamp": _TIME, "parent_frame_id": _STR, "child_frame_id": _STR,
-        "translation": _XYZ, "rotation": _QUAT}, "A transform between two frames"),
-    "foxglove.SceneUpdate": _obj("foxglove.SceneUpdate", {
-        "deletions": {"type": "array", "items": {"type": "object"}},
-        "entities": {"type": "array", "items": _obj("foxglove.SceneEntity", {
-            "timestamp": _TIME, "frame_id": _STR, "id": _STR, "lifetime": _TIME,
-            "frame_locked": _BOOL, "metadata": {"type": "array"},
-            "cubes": {"type": "array", "items": _obj("foxglove.CubePrimitive", {
-                "pose": _POSE, "size": _XYZ, "color": _COLOR})},
-        })},
-    }, "An update to the entities displayed in a 3D scene"),
+    **{f"foxglove.{t}": foxglove_schema(f"foxglove.{t}") for t in FOXGLOVE_TYPES},
 }
 
 _TOPIC_SCHEMA = {
@@ -123,6 +113,7 @@ _TOPIC_SCHEMA = {
     PLAN_TRAJECTORY: "ras_mav.PlanTrajectory", PLAN_PATH: "foxglove.PosesInFrame",
     SETPOINT: "ras_mav.Setpoint", VEHICLE_STATE: "ras_mav.VehicleState",
     VEHICLE_POSE: "foxglove.PoseInFrame", TF: "foxglove.FrameTransform",
+    VEHICLE_FIX: "foxglove.LocationFix",
     FIELD: "foxglove.SceneUpdate", CHECKS: "ras_mav.CheckResults", LOG: "foxglove.Log",
     PHASE: "ras_mav.Phase",
 }
@@ -160,3 +151,38 @@ def pose(pos_ned_m: Any) -> dict[str, Any]:
 # local NED under an x-east, y-north, z-up world: swap x/y and flip z (a 180° turn about
 # the axis (1, 1, 0)/√2).
 NED_IN_WORLD = {"x": 0.7071067811865476, "y": 0.7071067811865476, "z": 0.0, "w": 0.0}
+
+
+# The primitive lists of a foxglove.SceneEntity; the published schema requires every one.
+SCENE_PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts",
+                    "models")
+
+
+def scene_update(update: dict[str, Any]) -> dict[str, Any]:
+    """A foxglove.SceneUpdate with every entity's required lists present (empty if absent)."""
+    entities = [{**{k: [] for k in SCENE_PRIMITIVES}, "metadata": [], **e}
+                for e in update.get("entities", [])]
+    return {"deletions": list(update.get("deletions", [])), "entities": entities}
+
+
+def body_transform(pose_msg: dict[str, Any]) -> dict[str, Any]:
+    """foxglove.FrameTransform placing `base_link` at a /vehicle/pose (a PoseInFrame)."""
+    p = pose_msg["pose"]
+    return {"timestamp": pose_msg["timestamp"], "parent_frame_id": pose_msg["frame_id"],
+            "child_frame_id": BODY_FRAME, "translation": dict(p["position"]),
+            "rotation": dict(p["orientation"])}
+
+
+def location_fix(gpi: dict[str, Any], wall_ns: int) -> dict[str, Any]:
+    """foxglove.LocationFix from GLOBAL_POSITION_INT fields (degE7, mm above MSL, cm/s)."""
+    fix: dict[str, Any] = {
+        "timestamp": stamp(wall_ns), "frame_id": BODY_FRAME,
+        "latitude": gpi["lat"] / 1e7, "longitude": gpi["lon"] / 1e7, "altitude": gpi["alt"] / 1e3,
+        "position_covariance": [0.0] * 9, "position_covariance_type": 0,
+        # ENU from NED cm/s
+        "velocity": {"x": gpi["vy"] / 100.0, "y": gpi["vx"] / 100.0, "z": -gpi["vz"] / 100.0},
+    }
+    hdg = gpi.get("hdg")
+    if isinstance(hdg, int) and 0 <= hdg < 36000:
+        fix["heading"] = hdg / 100.0 * 0.017453292519943295
+    return fix

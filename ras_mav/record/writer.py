@@ -5,13 +5,21 @@ Why a thread: logging must never delay a setpoint. The caller's side of every me
 writes happen on the writer thread. The thread closes the current chunk and flushes it to
 the OS at least every `flush_interval_s` (0.5 s by default), so a process killed at any
 moment loses at most that much (the reader recovers every complete chunk).
+
+A write error (disk full, I/O error, the file removed or replaced) never passes silently and
+never stops the flight: the thread stops writing, keeps draining the queue (and feeding the
+sinks), and `failure` / `last_complete_t_s` say what happened and up to when the file holds
+every message. Sinks (`add_sink`, e.g. the live Foxglove view) get each message's topic,
+schema and JSON bytes on the writer thread, after the file.
 """
 
 from __future__ import annotations
 
 import base64
+import errno
 import json
 import math
+import os
 import queue
 import threading
 import time
@@ -42,6 +50,25 @@ class FrameLike(Protocol):
     index: int
 
     def fields(self) -> dict[str, Any] | None: ...
+
+
+class Sink(Protocol):
+    """A second consumer of the log's messages (called on the writer thread)."""
+
+    def publish(self, topic: str, schema_name: str, data: bytes, log_time_ns: int) -> None: ...
+
+
+class _Removed(Exception):
+    """The log file is no longer the file at its path."""
+
+
+def failure_reason(exc: BaseException) -> str:
+    """One line for a write error: the OS's words and the errno name."""
+    if isinstance(exc, _Removed):
+        return "the log file was removed or replaced while writing"
+    if isinstance(exc, OSError) and exc.errno is not None:
+        return f"{exc.strerror or exc} ({errno.errorcode.get(exc.errno, exc.errno)})"
+    return f"{type(exc).__name__}: {exc}"
 
 
 def jsonable(value: Any) -> Any:
@@ -76,9 +103,29 @@ class Recorder:
         self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         self._closed = False
-        self.error: BaseException | None = None  # set if the writer thread failed
+        self.error: BaseException | None = None  # set if writing the file failed
+        self.failure: str | None = None  # one line: why the file is incomplete
         self.wall_minus_mono_ns = time.time_ns() - time.monotonic_ns()
+        self.start_mono_ns = time.monotonic_ns()
         self.messages_written = 0
+        self._sinks: list[Sink] = []
+        self.sink_errors: list[str] = []
+        self._pending_max_ns = self._complete_ns = self.start_mono_ns
+
+    @property
+    def ok(self) -> bool:
+        """The file holds every message logged so far (or will, once flushed)."""
+        return self.failure is None
+
+    @property
+    def last_complete_t_s(self) -> float:
+        """Seconds after start() of the newest message in the last chunk that reached the
+        file intact (everything before it is in the file)."""
+        return (self._complete_ns - self.start_mono_ns) / 1e9
+
+    def add_sink(self, sink: Sink) -> None:
+        """Also hand every message to `sink` (before start(), to get all of them)."""
+        self._sinks.append(sink)
 
     # -- caller side: each is one queue put -------------------------------------------
     def start(self) -> Recorder:
@@ -137,10 +184,9 @@ class Recorder:
         pending = False
         next_flush = time.monotonic() + self.flush_interval_s
 
-        def channel(topic: str) -> int:
+        def channel(topic: str, name: str) -> int:
             cid = channels.get(topic)
             if cid is None:
-                name = S.schema_name(topic)
                 sid = schema_ids.get(name)
                 if sid is None:
                     sid = schema_ids[name] = writer.register_schema(name, "jsonschema",
@@ -151,36 +197,93 @@ class Recorder:
         def write(topic: str, data: dict[str, Any], t_mono_ns: int) -> None:
             blob = json.dumps(jsonable(data), separators=(",", ":"), allow_nan=False).encode()
             t = t_mono_ns + self.wall_minus_mono_ns
-            writer.add_message(channel(topic), log_time=t, data=blob, publish_time=t)
-            self.messages_written += 1
-
-        try:
-            while True:
+            name = S.schema_name(topic)
+            if self.failure is None:
                 try:
-                    item = self._q.get(timeout=max(0.0, next_flush - time.monotonic()))
-                except queue.Empty:
-                    item = None
-                if item is _STOP:
-                    break
-                if item is not None:
+                    writer.add_message(channel(topic, name), log_time=t, data=blob,
+                                       publish_time=t)
+                    self.messages_written += 1
+                    self._pending_max_ns = max(self._pending_max_ns, t_mono_ns)
+                except Exception as exc:  # noqa: BLE001 - any write failure is reported
+                    self._fail(exc)
+            self._publish(topic, name, blob, t)
+
+        while True:
+            try:
+                item = self._q.get(timeout=max(0.0, next_flush - time.monotonic()))
+            except queue.Empty:
+                item = None
+            if item is _STOP:
+                break
+            if item is not None:
+                try:
                     self._handle(item, write, writer)
-                    pending = True
-                if pending and time.monotonic() >= next_flush:
-                    writer.flush()
-                    pending = False
-                if time.monotonic() >= next_flush:
-                    next_flush = time.monotonic() + self.flush_interval_s
-            writer.finish()
-        except BaseException as exc:  # keep the caller alive; the file stays recoverable
-            self.error = exc
-        finally:
+                except Exception as exc:  # noqa: BLE001 - reported, never a dead thread
+                    if self.failure is None:
+                        self._fail(exc)
+                pending = True
+            if pending and time.monotonic() >= next_flush:
+                self._guarded(lambda: self._flush(writer, fh))
+                pending = False
+            if time.monotonic() >= next_flush:
+                next_flush = time.monotonic() + self.flush_interval_s
+        self._guarded(lambda: self._finish(writer, fh))
+        try:
             fh.close()
+        except Exception as exc:  # noqa: BLE001 - the buffer could not reach the file
+            if self.failure is None:
+                self._fail(exc)
+
+    def _guarded(self, step: Any) -> None:
+        """Run one file step unless writing already failed; a failure is recorded."""
+        if self.failure is not None:
+            return
+        try:
+            step()
+        except Exception as exc:  # noqa: BLE001 - disk full, I/O error, file removed...
+            self._fail(exc)
+
+    def _fail(self, exc: BaseException) -> None:
+        self.error = exc
+        self.failure = failure_reason(exc)
+
+    def _flush(self, writer: Writer, fh: Any) -> None:
+        writer.flush()
+        self._check_file(fh)
+        self._complete_ns = self._pending_max_ns
+
+    def _finish(self, writer: Writer, fh: Any) -> None:
+        writer.finish()
+        fh.flush()
+        self._check_file(fh)
+        self._complete_ns = self._pending_max_ns
+
+    def _check_file(self, fh: Any) -> None:
+        """A removed or replaced file takes writes without error: compare inodes."""
+        try:
+            same = os.stat(self.path).st_ino == os.fstat(fh.fileno()).st_ino
+        except FileNotFoundError:
+            same = False
+        if not same:
+            raise _Removed()
+
+    def _publish(self, topic: str, name: str, blob: bytes, log_time_ns: int) -> None:
+        for sink in list(self._sinks):
+            try:
+                sink.publish(topic, name, blob, log_time_ns)
+            except Exception as exc:  # noqa: BLE001 - a viewer's failure never stops the log
+                self._sinks.remove(sink)
+                self.sink_errors.append(f"{type(sink).__name__}: {failure_reason(exc)}")
 
     def _handle(self, item: tuple[Any, ...], write: Any, writer: Writer) -> None:
         kind = item[0]
         if kind == "msg":
             _, topic, data, t = item
+            if topic == S.FIELD:
+                data = S.scene_update(data)
             write(topic, data, t)
+            if topic == S.VEHICLE_POSE:
+                write(S.TF, S.body_transform(data), t)
         elif kind == "frame":
             f = item[1]
             write(S.MAVLINK_RX if f.direction == "rx" else S.MAVLINK_TX, {
@@ -193,6 +296,9 @@ class Recorder:
                 write(S.decoded_topic(f.direction, f.name),
                       {"index": f.index, "t_mono_ns": f.t_mono_ns, "seq": f.seq, **fields},
                       f.t_mono_ns)
+                if f.name == "GLOBAL_POSITION_INT" and f.direction == "rx":
+                    write(S.VEHICLE_FIX, S.location_fix(fields, f.t_mono_ns
+                                                        + self.wall_minus_mono_ns), f.t_mono_ns)
         elif kind == "log":
             _, text, level, name, t = item
             write(S.LOG, {"timestamp": S.stamp(t + self.wall_minus_mono_ns), "level": level,
@@ -200,7 +306,7 @@ class Recorder:
         elif kind == "attach":
             _, name, data, media_type, t = item
             wall = t + self.wall_minus_mono_ns
-            writer.add_attachment(create_time=wall, log_time=wall, name=name,
-                                  media_type=media_type, data=data)
+            self._guarded(lambda: writer.add_attachment(
+                create_time=wall, log_time=wall, name=name, media_type=media_type, data=data))
         elif kind == "meta":
-            writer.add_metadata(item[1], item[2])
+            self._guarded(lambda: writer.add_metadata(item[1], item[2]))
