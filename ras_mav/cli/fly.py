@@ -11,8 +11,10 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ras_mav.cli._common import print_json
+from ras_mav.cli._planning import add_planning_options, planning_choice
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
@@ -24,6 +26,9 @@ from ras_mav.planning import solve_mission
 from ras_mav.record import Recorder
 from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
 from ras_mav.verify import verify
+
+if TYPE_CHECKING:
+    from ras_mav.live import LiveView
 
 DEFAULT_MISSION = "missions/paper.toml"
 
@@ -40,8 +45,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--sitl", action="store_true", help="fly the built-in SITL (default)")
     where.add_argument("--connect", metavar="URL",
-                       help="pymavlink URL: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
-                       "serial device")
+                       help="MAVSDK-style udp://:14540, udpin://HOST:PORT, udpout://HOST:PORT, "
+                       "tcp://HOST:PORT, serial:///dev/ttyUSB0:57600, or pymavlink's "
+                       "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, a serial device")
     p.add_argument("--speed", type=float, help="SITL speed factor (default: the mission's)")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4",
                    help="SITL persona (with --sitl)")
@@ -55,6 +61,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--attach", action="append", default=[], metavar="FILE",
                    help="attach this file to the flight log when it closes (e.g. a relay's "
                    "counters); repeatable")
+    p.add_argument("--foxglove", nargs="?", type=int, const=8765, metavar="PORT",
+                   help="serve the flight live to Foxglove (WebSocket, ws://127.0.0.1:PORT, "
+                   "default 8765; 0 picks a free port); needs ras-mav[live]")
+    add_planning_options(p.add_argument_group("planning (a mission source; as in `plan`)"))
     p.set_defaults(run=run)
 
 
@@ -79,19 +89,26 @@ def run(args: argparse.Namespace) -> int:
             sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file)
             clock_rate = speed
         sitl_meta = sitl.options.to_metadata() if sitl is not None else None
-        result = _fly_logged(mission, plan, url, log, args, clock_rate, key, sitl_meta)
+        result, log_problem = _fly_logged(mission, plan, url, log, args, clock_rate, key,
+                                          sitl_meta)
     finally:
         if sitl is not None:
             sitl.stop()
-    _report(result, log, args.json)
+    _report(result, log, args.json, log_problem)
     if result.interrupted:
         return 130
-    return 0 if result.ok else 1
+    return 0 if result.ok and log_problem is None else 1
 
 
 def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
     src = args.source
     if src.endswith(".json"):
+        for opt in ("planner", "seed", "start", "max_iterations"):
+            if getattr(args, opt) is not None:
+                raise UsageError(f"--{opt.replace('_', '-')}", "a mission to plan (not a plan)",
+                                 src)
+        if args.param or args.contingency:
+            raise UsageError("--param/--contingency", "a mission to plan (not a plan)", src)
         if not args.mission:
             raise UsageError("--mission", "the mission file that PLAN was made for", "nothing")
         mission = load_mission(args.mission)
@@ -104,6 +121,7 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
                              f"{fv.name} fails ({fv.detail})" if fv else "a failing plan")
         return mission, plan
     mission = load_mission(src)
+    mission = planning_choice(args, mission).mission(mission)
     result = solve_mission(mission)
     if result.plan is None:
         raise UsageError(src, "a mission its planner can solve",
@@ -119,7 +137,9 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
 
 def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argparse.Namespace,
                 clock_rate: float | None, key: bytes | None = None,
-                sitl_meta: dict[str, str] | None = None) -> FlightResult:
+                sitl_meta: dict[str, str] | None = None) -> tuple[FlightResult, str | None]:
+    """Fly with the recorder (and the live view if asked); also return why the log is
+    incomplete (None: it is whole)."""
     tty = sys.stderr.isatty()
 
     def progress(line: str) -> None:
@@ -132,7 +152,9 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
                 sys.stderr.write("\n")
             print(line, flush=True)
 
-    rec = Recorder(log).start()
+    rec = Recorder(log)
+    live = _live_view(args.foxglove, rec)
+    rec.start()
     try:
         link = open_link(url, tap=rec.frame, signing_key=key)
         rec.metadata("signing", {"enabled": str(key is not None).lower(),
@@ -140,8 +162,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
         if sitl_meta is not None:
             rec.metadata("sitl", sitl_meta)
         try:
-            return fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
-                       progress=progress, heartbeat_timeout_s=args.timeout)
+            result = fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
+                         progress=progress, heartbeat_timeout_s=args.timeout)
         except LinkError as exc:
             rec.log(f"error: {exc}", 4)
             raise
@@ -153,6 +175,29 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
         for name in args.attach:
             _attach(rec, Path(name))
         rec.close()
+        if live is not None:
+            live.close()
+    if rec.failure is None:
+        return result, None
+    if rec.last_complete_stream_t_s is not None:
+        when = f"{rec.last_complete_stream_t_s:.2f} s (setpoint stream time, as analyze counts)"
+    else:
+        when = f"{rec.last_complete_t_s:.2f} s after the log started (wall clock)"
+    return result, f"{rec.failure}; last complete data at t = {when}"
+
+
+def _live_view(port: int | None, rec: Recorder) -> LiveView | None:
+    if port is None:
+        return None
+    if not 0 <= port <= 65535:
+        raise UsageError("--foxglove", "a TCP port in 0..65535", port)
+    from ras_mav.live import LiveView
+
+    live = LiveView(port)
+    rec.add_sink(live)
+    print(f"foxglove: live view at {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
+          flush=True)
+    return live
 
 
 def _attach(rec: Recorder, path: Path) -> None:
@@ -176,9 +221,10 @@ def _start_sitl(mission: Mission, speed: float, autopilot: str,
     return sitl, f"udpin:127.0.0.1:{port}"
 
 
-def _report(result: FlightResult, log: Path, as_json: bool) -> None:
+def _report(result: FlightResult, log: Path, as_json: bool, log_problem: str | None) -> None:
     if as_json:
-        print_json({**result.to_dict(), "log": str(log)})
+        print_json({**result.to_dict(), "log": str(log), "log_ok": log_problem is None,
+                    "log_error": log_problem})
         return
     print(f"flight: {'completed' if result.completed else 'ABORTED'}: {result.reason}")
     if result.stream is not None:
@@ -189,4 +235,7 @@ def _report(result: FlightResult, log: Path, as_json: bool) -> None:
         print(f"  flown verdict: {'SATISFIED' if result.verdict.ok else 'FAILED'}")
         for line in result.verdict.summary_lines():
             print("  " + line)
-    print(f"  log {log}")
+    if log_problem is not None:
+        print(f"  log incomplete: {log_problem} ({log})")
+    else:
+        print(f"  log {log}")

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
-from ras_mav.cli._common import parse_floats, parse_param, print_json
-from ras_mav.errors import MissionError, UsageError
-from ras_mav.mission import load_mission, make_planner_params
-from ras_mav.planning import registry, solve_mission
+from ras_mav.cli._common import print_json
+from ras_mav.cli._planning import add_planning_options, planning_choice
+from ras_mav.mission import load_mission
+from ras_mav.planning import solve_mission
 from ras_mav.planning.contingency import contingency_fraction
 from ras_mav.verify import verify
 
@@ -19,15 +18,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        description="Plan a mission with its planner (or --planner), check the "
                        "plan with the independent verifier, write plan.json and the figures.")
     p.add_argument("mission", help="mission file (TOML), e.g. missions/paper.toml")
-    p.add_argument("--planner", help=f"planner name: {', '.join(registry.names())}")
-    p.add_argument("--seed", type=int, help="random seed (default: the mission's)")
-    p.add_argument("--start", metavar="X,VX,Y,VY", help="start state, overrides the mission's")
-    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
-                   help="planner parameter, repeatable (e.g. --param goal_bias=0.1)")
-    p.add_argument("--max-iterations", type=int, help="shorthand for --param max_iterations=N")
-    p.add_argument("--contingency", action="store_true",
-                   help="every plan state keeps a clear failsafe stop (1 s coast, then full "
-                   "braking); shorthand for --param contingency=true")
+    add_planning_options(p)
     p.add_argument("--out", default="out/plan", help="output folder (default: out/plan)")
     p.add_argument("--no-figures", action="store_true", help="write plan.json only")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -36,34 +27,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
-    name = args.planner or mission.planner.name
-    if name not in registry.names():
-        raise UsageError("--planner", f"one of {registry.names()}", name)
-    if args.seed is not None and args.seed < 0:
-        raise UsageError("--seed", "a whole number >= 0", args.seed)
-    values = dict(parse_param("--param", t) for t in args.param)
-    if args.max_iterations is not None:
-        values["max_iterations"] = args.max_iterations
-    if args.contingency:
-        values["contingency"] = True
-    base = mission.planner.params_for(name)
-    if dataclasses.is_dataclass(base):
-        values = {**dataclasses.asdict(base), **values}
-    try:
-        params = make_planner_params(name, values, "command line", "--param")
-    except MissionError as exc:
-        raise UsageError(exc.key_path, exc.expected, exc.found) from None
-    x0 = None
-    if args.start:
-        x0 = parse_floats("--start", args.start, 4, "x, vx, y, vy")
-        problem = mission.problem.with_start(x0)
-        from ras_mav.planning.base import start_problem
-
-        reason = start_problem(problem)
-        if reason:
-            raise UsageError("--start", "a start in the domain and outside every box", reason)
-
-    result = solve_mission(mission, planner=name, params=params, seed=args.seed, x0=x0)
+    choice = planning_choice(args, mission)
+    name, x0 = choice.name, choice.x0
+    result = solve_mission(mission, planner=name, params=choice.params, seed=args.seed,
+                           x0=x0)
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
     out = Path(args.out)
     verdict = verify(problem, result.plan) if result.plan is not None else None

@@ -21,6 +21,7 @@ from pymavlink import mavutil
 from ras_mav.errors import LinkError
 from ras_mav.link import _protocol as P
 from ras_mav.link.signing import enable_signing, key_id
+from ras_mav.link.urls import pymavlink_url
 
 
 @dataclass
@@ -246,6 +247,7 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = P.GCS_SYSID,
 
     With `signing_key` every frame sent is signed and unsigned or wrongly signed frames
     received are dropped (they reach the tap as BAD_DATA, so the log counts them)."""
+    url = pymavlink_url(url)  # MAVSDK-style URLs too (link/urls.py)
     forms = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "COM")
     if not url.startswith(forms):
         raise LinkError(f"{url}: expected a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, "

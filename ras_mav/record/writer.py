@@ -111,6 +111,8 @@ class Recorder:
         self._sinks: list[Sink] = []
         self.sink_errors: list[str] = []
         self._pending_max_ns = self._complete_ns = self.start_mono_ns
+        self._pending_stream_t_s: float | None = None
+        self.last_complete_stream_t_s: float | None = None  # setpoint-stream time, ditto
 
     @property
     def ok(self) -> bool:
@@ -204,6 +206,8 @@ class Recorder:
                                        publish_time=t)
                     self.messages_written += 1
                     self._pending_max_ns = max(self._pending_max_ns, t_mono_ns)
+                    if topic == S.SETPOINT and data.get("phase") == "stream":
+                        self._pending_stream_t_s = float(data["t_s"])
                 except Exception as exc:  # noqa: BLE001 - any write failure is reported
                     self._fail(exc)
             self._publish(topic, name, blob, t)
@@ -250,13 +254,17 @@ class Recorder:
     def _flush(self, writer: Writer, fh: Any) -> None:
         writer.flush()
         self._check_file(fh)
-        self._complete_ns = self._pending_max_ns
+        self._complete()
 
     def _finish(self, writer: Writer, fh: Any) -> None:
         writer.finish()
         fh.flush()
         self._check_file(fh)
+        self._complete()
+
+    def _complete(self) -> None:
         self._complete_ns = self._pending_max_ns
+        self.last_complete_stream_t_s = self._pending_stream_t_s
 
     def _check_file(self, fh: Any) -> None:
         """A removed or replaced file takes writes without error: compare inodes."""
