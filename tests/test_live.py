@@ -1,9 +1,8 @@
 """The live view: `fly --foxglove PORT` serves the flight over the Foxglove WebSocket protocol.
 
 A real client (`websockets`, offering foxglove.websocket.v1 and foxglove.sdk.v1) connects to a
-flight in
-progress on 127.0.0.1, sees the log's channels advertised with Foxglove's schemas, subscribes
-and receives messages. The flight is flown with a MAVSDK-style --connect URL against a SITL
+flight in progress on 127.0.0.1, sees the log's channels advertised with Foxglove's schemas,
+subscribes and receives messages. The flight is flown with a MAVSDK-style --connect URL against a SITL
 started at a --start chosen on the command line, with another --planner than the mission's,
 so the same flight also checks `fly`'s planning options.
 """

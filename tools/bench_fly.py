@@ -3,16 +3,22 @@
 - setpoint send-interval jitter (median, p99, max of |interval - nominal|) at 50 Hz, at
   speed 1 (real time) and speed 10;
 - wall time of a whole `fly --sitl` (plan, take-off, flight, stay, landing) at each speed;
-- bytes and messages logged per second of flight (vehicle time).
+- bytes and messages logged per second of flight (vehicle time);
+- with `--live`, each speed is also flown with the live view (`fly --foxglove PORT`) and a
+  real Foxglove WebSocket client subscribed to every channel, to show what the view costs.
 
-Usage: python tools/bench_fly.py [--speeds 1,10,20] [--mission missions/paper.toml]
+Usage: python tools/bench_fly.py [--speeds 1,10,20] [--mission missions/paper.toml] [--live]
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import json
+import socket
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -29,14 +35,68 @@ def _margin_mission(src: Path, out: Path) -> Path:
     return out
 
 
-def run_once(mission: Path, speed: float, log: Path) -> dict:
+def _free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _viewer(url: str, stop: threading.Event, counts: dict[str, int]) -> None:
+    """A Foxglove WebSocket client subscribed to every advertised channel until `stop`."""
+    import websockets
+
+    async def run() -> None:
+        while not stop.is_set():
+            try:
+                ws = await websockets.connect(url, open_timeout=2, subprotocols=[
+                    "foxglove.websocket.v1", "foxglove.sdk.v1"])
+                break
+            except OSError:
+                await asyncio.sleep(0.05)
+        else:
+            return
+        async with ws:
+            n = 0
+            while not stop.is_set():
+                try:
+                    raw = await asyncio.wait_for(ws.recv(), timeout=0.2)
+                except TimeoutError:
+                    continue
+                except websockets.ConnectionClosed:
+                    return
+                if isinstance(raw, str):
+                    msg = json.loads(raw)
+                    if msg.get("op") == "advertise":
+                        subs = [{"id": n + i, "channelId": c["id"]}
+                                for i, c in enumerate(msg["channels"])]
+                        n += len(subs)
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                else:
+                    counts["messages"] = counts.get("messages", 0) + 1
+
+    asyncio.run(run())
+
+
+def run_once(mission: Path, speed: float, log: Path, live: bool = False) -> dict:
     import subprocess
 
+    extra: list[str] = []
+    stop, counts = threading.Event(), {"messages": 0}
+    viewer = None
+    if live:
+        port = _free_tcp_port()
+        extra = ["--foxglove", str(port)]
+        viewer = threading.Thread(target=_viewer, args=(f"ws://127.0.0.1:{port}", stop, counts),
+                                  daemon=True)
+        viewer.start()
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", _RUNNER, str(mission), "--sitl", "--speed",
-                        f"{speed:g}", "--log", str(log)], capture_output=True, text=True,
-                       timeout=600, cwd=ROOT)
+                        f"{speed:g}", "--log", str(log), *extra], capture_output=True,
+                       text=True, timeout=600, cwd=ROOT)
     wall = time.perf_counter() - t0
+    stop.set()
+    if viewer is not None:
+        viewer.join(5)
     fl = open_flight(log)
     sp = fl.setpoints
     stream = np.array([p == "stream" for p in sp.phase])
@@ -50,7 +110,8 @@ def run_once(mission: Path, speed: float, log: Path) -> dict:
     states = fl.states
     flight_s = float(states.t_s[-1] - states.t_s[0]) if len(states.t_s) > 1 else float("nan")
     n_msgs = sum(len(v) for v in fl.messages.values())
-    return {"speed": speed, "exit": r.returncode, "reason": _reason(r.stdout), "wall_s": wall,
+    return {"speed": speed, "live": live, "viewer_msgs": counts["messages"],
+            "exit": r.returncode, "reason": _reason(r.stdout), "wall_s": wall,
             "jitter_median_ms": float(np.median(err_ms)), "jitter_p99_ms":
             float(np.percentile(err_ms, 99)), "jitter_max_ms": float(np.max(err_ms)),
             "skipped": int(round((k[-1] - k[0]) * 50 + 1 - len(k))),
@@ -77,17 +138,25 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speeds", default="1,10,20")
     ap.add_argument("--mission", default=str(ROOT / "missions" / "paper.toml"))
+    ap.add_argument("--live", action="store_true",
+                    help="also fly each speed with the live view and a subscribed client")
+    ap.add_argument("--repeat", type=int, default=1, help="flights per speed (and mode)")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         mission = _margin_mission(Path(args.mission), Path(tmp) / "bench.toml")
         for s in [float(x) for x in args.speeds.split(",")]:
-            rows.append(run_once(mission, s, Path(tmp) / f"f{s:g}.mcap"))
-    print("| speed | exit | wall time s | flight s (vehicle) | jitter median ms | p99 ms | "
-          "max ms | skipped | log bytes/s | log msgs/s | outcome |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+            for k in range(args.repeat):
+                for live in ((False, True) if args.live else (False,)):
+                    rows.append(run_once(mission, s, Path(tmp) / f"f{s:g}-{k}-{live}.mcap",
+                                         live))
+    print("| speed | live view (msgs to viewer) | exit | wall time s | flight s (vehicle) | "
+          "jitter median ms | p99 ms | max ms | skipped | log bytes/s | log msgs/s | outcome |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['speed']:g} | {r['exit']} | {r['wall_s']:.1f} | {r['flight_s']:.1f} | "
+        view = f"yes ({r['viewer_msgs']})" if r["live"] else "no"
+        print(f"| {r['speed']:g} | {view} | {r['exit']} | {r['wall_s']:.1f} | "
+              f"{r['flight_s']:.1f} | "
               f"{r['jitter_median_ms']:.3f} | {r['jitter_p99_ms']:.3f} | {r['jitter_max_ms']:.3f}"
               f" | {r['skipped']} | {r['bytes_per_s']:.0f} | {r['msgs_per_s']:.0f} |"
               f" {r['reason'][:60]} |")

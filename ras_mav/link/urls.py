@@ -23,7 +23,7 @@ _PYMAVLINK_NET = ("udpin", "udpout", "udp", "tcp", "tcpin")
 _FORMS = ("udp://:14540, udpin://HOST:PORT, udpout://HOST:PORT, tcp://HOST:PORT, "
           "serial:///dev/ttyUSB0:57600, or pymavlink's udpin:HOST:PORT, udpout:HOST:PORT, "
           "tcp:HOST:PORT, a serial device")
-_HOST = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+)$")
+_HOST = re.compile(r"^[A-Za-z0-9_.\-]+$")  # a name or IPv4 (pymavlink has no IPv6)
 
 
 def pymavlink_url(url: str) -> str:
@@ -63,7 +63,7 @@ def _host_port(url: str, rest: str, empty_host_ok: bool) -> tuple[str, int]:
         raise LinkError(f"{url}: expected HOST:PORT (the host is missing)")
     if host and not _HOST.match(host):
         raise LinkError(f"{url}: {host!r} is not a host name or IP address")
-    return host.strip("[]"), int(port)
+    return host, int(port)
 
 
 def _serial(url: str, rest: str) -> str:
