@@ -160,6 +160,18 @@ def main() -> None:
               f"{r['jitter_median_ms']:.3f} | {r['jitter_p99_ms']:.3f} | {r['jitter_max_ms']:.3f}"
               f" | {r['skipped']} | {r['bytes_per_s']:.0f} | {r['msgs_per_s']:.0f} |"
               f" {r['reason'][:60]} |")
+    if args.live or args.repeat > 1:
+        print("\n| speed | live view | flights | median of jitter medians ms | median p99 ms | "
+              "worst max ms | completed |")
+        print("|---|---|---|---|---|---|---|")
+        for sp in sorted({r["speed"] for r in rows}):
+            for live in sorted({r["live"] for r in rows}):
+                g = [r for r in rows if r["speed"] == sp and r["live"] == live]
+                print(f"| {sp:g} | {'yes' if live else 'no'} | {len(g)} | "
+                      f"{np.median([r['jitter_median_ms'] for r in g]):.3f} | "
+                      f"{np.median([r['jitter_p99_ms'] for r in g]):.3f} | "
+                      f"{max(r['jitter_max_ms'] for r in g):.3f} | "
+                      f"{sum(r['reason'].startswith('completed') for r in g)}/{len(g)} |")
     print("\njitter: |send interval − nominal interval| in wall ms between consecutive streamed "
           "setpoints; per second of flight = per vehicle second from first to last telemetry.")
 

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     verdict = verify(problem, result.plan) if result.plan is not None else None
     files: list[Path] = []
     if result.plan is not None:
-        result.plan.stats["verified"] = bool(verdict.ok)
+        result.plan.stats["verified"] = verdict is not None and verdict.ok
         files.append(result.plan.write(out / "plan.json"))
     if not args.no_figures:
         from ras_mav.plots import plan_figures
