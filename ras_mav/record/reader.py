@@ -9,13 +9,14 @@ LogFormatError with one line.
 
 from __future__ import annotations
 
-import base64
 import gc
 import io
 import json
 import struct
 import zlib
+from binascii import a2b_base64
 from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -143,14 +144,26 @@ class FlightLog:
 def open_flight(path: str | Path) -> FlightLog:
     """Read a flight log; raise LogFormatError (one line) if it is not a usable MCAP file.
 
-    The cyclic garbage collector is paused meanwhile: a long log decodes into millions of
-    small acyclic dicts, and the collector's repeated full passes over them made loading
-    grow faster than linearly (measured 2x per message at 10 min of flight)."""
+    Decoding runs under `_decoding()` (see there)."""
+    with _decoding():
+        return _open_flight(Path(path))
+
+
+@contextmanager
+def _decoding() -> Iterator[None]:
+    """Pause the cyclic garbage collector while a log decodes, then freeze what exists.
+
+    A long log decodes into millions of small acyclic dicts and lists: the collector's
+    repeated full passes over them made loading grow faster than linearly (2x per message
+    at 10 min of flight), and made the analysis after it 2-3x slower. gc.freeze() moves
+    them out of the collector's generations; reference counting still frees them with the
+    log."""
     enabled = gc.isenabled()
     gc.disable()
     try:
-        return _open_flight(Path(path))
+        yield
     finally:
+        gc.freeze()
         if enabled:
             gc.enable()
 
@@ -230,13 +243,7 @@ class _Scan:
             except Exception:
                 raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {self.chunks + 1} "
                                      "fails its CRC or does not decompress") from None
-            for rec in inner:
-                if isinstance(rec, Schema):
-                    self.schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    self.channels[rec.id] = rec
-                else:
-                    self.raw_message(*rec)
+            self.chunk_records(inner)
             self.chunks += 1
         elif opcode == Opcode.ATTACHMENT:
             a = Attachment.read(stream)
@@ -253,21 +260,42 @@ class _Scan:
         elif opcode not in set(Opcode) and opcode < 0x80:
             raise ValueError(f"unknown opcode 0x{opcode:02x}")
 
-    def message(self, m: Message) -> None:
-        self.raw_message(m.channel_id, m.log_time, m.data)
+    def chunk_records(self, records: list[Schema | Channel | tuple[int, int, bytes]]) -> None:
+        """A chunk's records in order; messages go straight to their topic's raw rows."""
+        rows_of: dict[int, list[tuple[int, bytes]]] = {}
+        last = -1 if self.last_ns is None else self.last_ns
+        for rec in records:
+            if type(rec) is tuple:
+                cid, t, data = rec
+                rows = rows_of.get(cid)
+                if rows is None:
+                    rows = rows_of[cid] = self.rows(cid)
+                rows.append((t, data))
+                if t > last:
+                    last = t
+            elif isinstance(rec, Schema):
+                self.schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                self.channels[rec.id] = rec
+                rows_of.pop(rec.id, None)  # a channel id redefined: look it up again
+        if last >= 0:
+            self.last_ns = last
 
-    def raw_message(self, channel_id: int, log_time: int, data: bytes) -> None:
+    def rows(self, channel_id: int) -> list[tuple[int, bytes]]:
         ch = self.channels.get(channel_id)
         if ch is None:
             raise ValueError(f"message on unknown channel {channel_id}")
-        self.messages.add(ch.topic, ch.message_encoding == "json", log_time, data)
-        self.last_ns = log_time if self.last_ns is None else max(self.last_ns, log_time)
+        return self.messages.rows(ch.topic, ch.message_encoding == "json")
+
+    def message(self, m: Message) -> None:
+        self.rows(m.channel_id).append((m.log_time, m.data))
+        self.last_ns = m.log_time if self.last_ns is None else max(self.last_ns, m.log_time)
 
     def result(self) -> FlightLog:
         msgs = self.messages
         frames = [LoggedFrame(
             t_mono_ns=d["t_mono_ns"], direction=d["direction"], index=d["index"],
-            raw=base64.b64decode(d["raw_b64"]), sysid=d["sysid"], compid=d["compid"],
+            raw=a2b_base64(d["raw_b64"]), sysid=d["sysid"], compid=d["compid"],
             seq=d["seq"], msgid=d["msgid"], name=d["name"], signed=d["signed"],
             crc_ok=d["crc_ok"]) for d in _merged(msgs, S.MAVLINK_RX, S.MAVLINK_TX)]
         plan = None
@@ -310,19 +338,27 @@ class LazyTopics(Mapping[str, list[LoggedMessage]]):
         self._binary: set[str] = set()
         self._decoded: dict[str, list[LoggedMessage]] = {}
 
-    def add(self, topic: str, is_json: bool, log_time: int, data: bytes) -> None:
+    def rows(self, topic: str, is_json: bool) -> list[tuple[int, bytes]]:
+        """The raw (log_time, data) rows of `topic`, to append to while reading."""
         rows = self._raw.get(topic)
         if rows is None:
             rows = self._raw[topic] = []
             if not is_json:
                 self._binary.add(topic)
-        rows.append((log_time, data))
+        return rows
 
     def __getitem__(self, topic: str) -> list[LoggedMessage]:
         done = self._decoded.get(topic)
         if done is not None:
             return done
         rows = self._raw[topic]
+        with _decoding():
+            done = self._decode(topic, rows)
+        self._decoded[topic] = done
+        rows.clear()
+        return done
+
+    def _decode(self, topic: str, rows: list[tuple[int, bytes]]) -> list[LoggedMessage]:
         if topic in self._binary:
             done = [LoggedMessage(t, {"_raw": d}) for t, d in rows]
         else:
@@ -332,8 +368,6 @@ class LazyTopics(Mapping[str, list[LoggedMessage]]):
             except orjson.JSONDecodeError as exc:
                 raise LogFormatError(f"{self.path}: damaged MCAP file: a message on {topic} "
                                      f"is not JSON ({exc})") from None
-        self._decoded[topic] = done
-        rows.clear()
         return done
 
     def __iter__(self) -> Iterator[str]:
@@ -358,15 +392,18 @@ def _chunk_records(chunk: Chunk) -> Iterator[Schema | Channel | tuple[int, int, 
     blob = stream.read(length)
     pos = 0
     unpack_head, msg_head = struct.Struct("<BQ").unpack_from, _MSG_HEAD.unpack_from
+    message, head = int(Opcode.MESSAGE), _MSG_HEAD.size + 9  # plain ints: no enum per record
     while pos < length:
         opcode, size = unpack_head(blob, pos)
-        body, pos = pos + 9, pos + 9 + size
+        start, pos = pos, pos + 9 + size
         if pos > length:
             raise ValueError("chunk record runs past the chunk")
-        if opcode == Opcode.MESSAGE:
-            channel_id, _, log_time, _ = msg_head(blob, body)
-            yield channel_id, log_time, blob[body + _MSG_HEAD.size:pos]
-        elif opcode == Opcode.SCHEMA:
+        if opcode == message:
+            channel_id, _, log_time, _ = msg_head(blob, start + 9)
+            yield channel_id, log_time, blob[start + head:pos]
+            continue
+        body = start + 9
+        if opcode == Opcode.SCHEMA:
             yield Schema.read(ReadDataStream(io.BytesIO(blob[body:pos])))
         elif opcode == Opcode.CHANNEL:
             yield Channel.read(ReadDataStream(io.BytesIO(blob[body:pos])))
@@ -381,8 +418,8 @@ def _merged(msgs: Mapping[str, list[LoggedMessage]], *topics: str) -> list[dict[
 def _vec(rows: list[dict[str, Any]], key: str) -> np.ndarray:
     if not rows:
         return np.zeros((0, 3))
-    return np.array([[np.nan if v is None else v for v in r.get(key) or (0.0, 0.0, 0.0)]
-                     for r in rows], float).reshape(-1, 3)
+    # numpy turns None (a non-finite value, logged as null) into nan with dtype float
+    return np.array([r.get(key) or (0.0, 0.0, 0.0) for r in rows], float).reshape(-1, 3)
 
 
 def _setpoints(rows: list[dict[str, Any]]) -> SetpointLog:
