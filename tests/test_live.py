@@ -2,16 +2,15 @@
 
 A real client (`websockets`, offering foxglove.websocket.v1 and foxglove.sdk.v1) connects to a
 flight in progress on 127.0.0.1, sees the log's channels advertised with Foxglove's schemas,
-subscribes and receives messages. The flight is flown with a MAVSDK-style --connect URL against a SITL
-started at a --start chosen on the command line, with another --planner than the mission's,
-so the same flight also checks `fly`'s planning options.
+subscribes and receives messages. The flight is flown with a MAVSDK-style --connect URL
+against a SITL started at a --start chosen on the command line, with another --planner than
+the mission's, so the same flight also checks `fly`'s planning options.
 """
 
 from __future__ import annotations
 
 import asyncio
 import json
-import socket
 import struct
 import subprocess
 import sys
@@ -24,21 +23,16 @@ from conftest import MISSIONS
 from ras_mav.mission import load_mission
 from ras_mav.record import open_flight
 from ras_mav.record import schemas as S
-from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
+from ras_mav.sitl_process import SitlOptions, SitlProcess, free_tcp_port, free_udp_port
 
 FRAMED = MISSIONS / "paper-framed.toml"
 START = "0.5,0,1.0,0"
 PROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
 
 
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-async def _watch(url: str, wanted: set[str], deadline_s: float) -> tuple[dict, dict]:
-    """Advertised channels by topic, and messages received per topic (decoded JSON)."""
+async def _watch(url: str, wanted: dict[str, int], deadline_s: float) -> tuple[dict, dict]:
+    """Advertised channels by topic, and messages received per topic (decoded JSON), until
+    each wanted topic has its count of messages or the deadline."""
     channels: dict[str, dict] = {}
     got: dict[str, list] = {}
     # Foxglove's SDK (0.30) names the protocol foxglove.sdk.v1 (the same messages as
@@ -48,7 +42,8 @@ async def _watch(url: str, wanted: set[str], deadline_s: float) -> tuple[dict, d
         assert ws.subprotocol in PROTOCOLS
         subs: dict[int, str] = {}
         end = time.monotonic() + deadline_s
-        while time.monotonic() < end and not all(got.get(t) for t in wanted):
+        while time.monotonic() < end and not all(len(got.get(t, [])) >= n
+                                                         for t, n in wanted.items()):
             try:
                 raw = await asyncio.wait_for(ws.recv(), timeout=max(0.1, end - time.monotonic()))
             except (TimeoutError, websockets.ConnectionClosed):
@@ -92,7 +87,7 @@ def test_live_view_serves_a_flight(tmp_path):
                 if line.startswith("foxglove: live view at"):
                     break
             assert f"ws://127.0.0.1:{ws_port}" in "".join(lines), lines
-            wanted = {S.VEHICLE_POSE, S.PLAN_PATH, S.FIELD, S.SETPOINT}
+            wanted = {S.VEHICLE_POSE: 5, S.PLAN_PATH: 1, S.FIELD: 1, S.SETPOINT: 1}
             channels, got = asyncio.run(_watch(f"ws://127.0.0.1:{ws_port}", wanted, 30.0))
             out, err = fly.communicate(timeout=120)
         finally:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import socket
 import sys
 import tempfile
 import threading
@@ -28,17 +27,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from ras_mav.record import open_flight  # noqa: E402
+from ras_mav.sitl_process import free_tcp_port  # noqa: E402
 
 
 def _margin_mission(src: Path, out: Path) -> Path:
     out.write_text(src.read_text().replace("margin = 0.0", "margin = 0.1"))
     return out
-
-
-def _free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _viewer(url: str, stop: threading.Event, counts: dict[str, int]) -> None:
@@ -84,7 +78,7 @@ def run_once(mission: Path, speed: float, log: Path, live: bool = False) -> dict
     stop, counts = threading.Event(), {"messages": 0}
     viewer = None
     if live:
-        port = _free_tcp_port()
+        port = free_tcp_port()
         extra = ["--foxglove", str(port)]
         viewer = threading.Thread(target=_viewer, args=(f"ws://127.0.0.1:{port}", stop, counts),
                                   daemon=True)
