@@ -239,11 +239,15 @@ class _Scan:
             if len(chunk.data) != len(body) - (8 * 4 + 4 + 4 + len(chunk.compression)):
                 raise ValueError("chunk length")
             try:
-                inner = list(_chunk_records(chunk))
+                inner = _chunk_blob(chunk)
             except Exception:
                 raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {self.chunks + 1} "
                                      "fails its CRC or does not decompress") from None
-            self.chunk_records(inner)
+            try:
+                self.chunk_records(inner)
+            except (struct.error, ValueError) as exc:
+                raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {self.chunks + 1} "
+                                     f"holds an undecodable record ({exc})") from None
             self.chunks += 1
         elif opcode == Opcode.ATTACHMENT:
             a = Attachment.read(stream)
@@ -260,24 +264,35 @@ class _Scan:
         elif opcode not in set(Opcode) and opcode < 0x80:
             raise ValueError(f"unknown opcode 0x{opcode:02x}")
 
-    def chunk_records(self, records: list[Schema | Channel | tuple[int, int, bytes]]) -> None:
-        """A chunk's records in order; messages go straight to their topic's raw rows."""
+    def chunk_records(self, blob: bytes) -> None:
+        """A chunk's records (decompressed) in order: schemas and channels are registered;
+        messages are cut out with one struct call each and go straight to their topic's raw
+        rows (mcap.records.Message's per-field reads were a third of the load time)."""
         rows_of: dict[int, list[tuple[int, bytes]]] = {}
         last = -1 if self.last_ns is None else self.last_ns
-        for rec in records:
-            if type(rec) is tuple:
-                cid, t, data = rec
+        unpack_head, msg_head = _RECORD_HEAD.unpack_from, _MSG_HEAD.unpack_from
+        message, head = int(Opcode.MESSAGE), _MSG_HEAD.size + 9  # plain ints, no enum lookups
+        pos, length = 0, len(blob)
+        while pos < length:
+            opcode, size = unpack_head(blob, pos)
+            start, pos = pos, pos + 9 + size
+            if pos > length:
+                raise ValueError("a record runs past the chunk's end")
+            if opcode == message:
+                cid, _, t, _ = msg_head(blob, start + 9)
                 rows = rows_of.get(cid)
                 if rows is None:
                     rows = rows_of[cid] = self.rows(cid)
-                rows.append((t, data))
+                rows.append((t, blob[start + head:pos]))
                 if t > last:
                     last = t
-            elif isinstance(rec, Schema):
-                self.schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
-                self.channels[rec.id] = rec
-                rows_of.pop(rec.id, None)  # a channel id redefined: look it up again
+            elif opcode == Opcode.SCHEMA:
+                sc = Schema.read(ReadDataStream(io.BytesIO(blob[start + 9:pos])))
+                self.schemas[sc.id] = sc
+            elif opcode == Opcode.CHANNEL:
+                ch = Channel.read(ReadDataStream(io.BytesIO(blob[start + 9:pos])))
+                self.channels[ch.id] = ch
+                rows_of.pop(ch.id, None)  # a channel id redefined: look it up again
         if last >= 0:
             self.last_ns = last
 
@@ -380,33 +395,14 @@ class LazyTopics(Mapping[str, list[LoggedMessage]]):
         return topic in self._raw
 
 
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
 _MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 
 
-def _chunk_records(chunk: Chunk) -> Iterator[Schema | Channel | tuple[int, int, bytes]]:
-    """A chunk's records: Schema, Channel, and messages as (channel_id, log_time_ns, data).
-
-    Decompression and CRC are mcap's; messages are cut out with one struct call each (the
-    per-field reads of mcap.records.Message were a third of the load time)."""
+def _chunk_blob(chunk: Chunk) -> bytes:
+    """A chunk's records, decompressed and CRC-checked by mcap."""
     stream, length = get_chunk_data_stream(chunk, validate_crc=True)
-    blob = stream.read(length)
-    pos = 0
-    unpack_head, msg_head = struct.Struct("<BQ").unpack_from, _MSG_HEAD.unpack_from
-    message, head = int(Opcode.MESSAGE), _MSG_HEAD.size + 9  # plain ints: no enum per record
-    while pos < length:
-        opcode, size = unpack_head(blob, pos)
-        start, pos = pos, pos + 9 + size
-        if pos > length:
-            raise ValueError("chunk record runs past the chunk")
-        if opcode == message:
-            channel_id, _, log_time, _ = msg_head(blob, start + 9)
-            yield channel_id, log_time, blob[start + head:pos]
-            continue
-        body = start + 9
-        if opcode == Opcode.SCHEMA:
-            yield Schema.read(ReadDataStream(io.BytesIO(blob[body:pos])))
-        elif opcode == Opcode.CHANNEL:
-            yield Channel.read(ReadDataStream(io.BytesIO(blob[body:pos])))
+    return bytes(stream.read(length))
 
 
 def _merged(msgs: Mapping[str, list[LoggedMessage]], *topics: str) -> list[dict[str, Any]]:
