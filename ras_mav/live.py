@@ -42,7 +42,7 @@ class LiveView:
         try:
             self._server = fox.start_server(name="ras-mav", host=host, port=port,
                                             context=self._ctx,
-                                            server_listener=_Resend(self))
+                                            server_listener=_resend_listener(fox, self))
         except Exception as exc:  # noqa: BLE001 - the SDK reports bind errors as its own type
             raise UsageError("--foxglove", "a free TCP port for the live view",
                              f"{host}:{port} ({exc})") from None
@@ -80,11 +80,12 @@ class LiveView:
         self._server.stop()
 
 
-class _Resend:
-    """foxglove ServerListener: re-send the one-off messages to a new subscriber."""
+def _resend_listener(fox: Any, view: LiveView) -> Any:
+    """A foxglove.ServerListener that re-sends the one-off messages to a new subscriber
+    (its other callbacks keep the SDK's defaults)."""
 
-    def __init__(self, view: LiveView) -> None:
-        self._view = view
+    class Resend(fox.ServerListener):  # type: ignore[misc, name-defined]
+        def on_subscribe(self, client: Any, channel: Any) -> None:
+            view.resend(channel.topic)
 
-    def on_subscribe(self, client: Any, channel: Any) -> None:
-        self._view.resend(channel.topic)
+    return Resend()

@@ -117,3 +117,34 @@ def test_live_view_serves_a_flight(tmp_path):
     assert not fl.truncated
     assert fl.plan is not None and fl.plan.planner == "rrt-paper"
     assert fl.plan.states[0].tolist() == pytest.approx(x0)
+
+
+def test_one_off_messages_reach_a_late_subscriber():
+    """The plan is published once, before any viewer connects; a client that connects and
+    subscribes later still gets it (and nothing breaks when it unsubscribes and leaves)."""
+    from ras_mav.live import LiveView
+
+    view = LiveView(0)
+    try:
+        path = {"timestamp": S.stamp(1), "frame_id": S.NED_FRAME, "poses": []}
+        view.publish(S.PLAN_PATH, "foxglove.PosesInFrame", json.dumps(path).encode(), 1)
+
+        async def late() -> dict:
+            async with websockets.connect(view.url, subprotocols=PROTOCOLS) as ws:
+                while True:
+                    raw = await asyncio.wait_for(ws.recv(), timeout=5)
+                    if isinstance(raw, str):
+                        msg = json.loads(raw)
+                        if msg["op"] == "advertise":
+                            cid = msg["channels"][0]["id"]
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": 1, "channelId": cid}]}))
+                    else:
+                        await ws.send(json.dumps({"op": "unsubscribe",
+                                                  "subscriptionIds": [1]}))
+                        return json.loads(raw[13:])
+
+        assert asyncio.run(late()) == path
+        assert view.published == 1
+    finally:
+        view.close()

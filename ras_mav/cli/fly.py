@@ -177,6 +177,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
         rec.close()
         if live is not None:
             live.close()
+            for err in rec.sink_errors:
+                print(f"foxglove: the live view stopped: {err}", flush=True)
     if rec.failure is None:
         return result, None
     if rec.last_complete_stream_t_s is not None:
