@@ -44,7 +44,9 @@ def flight_log(tmp_path_factory, paper_path) -> Path:
     log = tmp_path_factory.mktemp("fox") / "flight.mcap"
     r = run_cli("fly", str(paper_path), "--sitl", "--speed", "10", "--log", str(log),
                 timeout=180)
-    assert r.returncode == 0, r.stdout + r.stderr
+    # the spec verdict does not matter here (CPU load can spoil it); the log must be whole
+    assert r.returncode in (0, 1) and "flight:" in r.stdout, r.stdout + r.stderr
+    assert "log incomplete" not in r.stdout, r.stdout
     return log
 
 
