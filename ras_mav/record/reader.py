@@ -9,17 +9,20 @@ LogFormatError with one line.
 
 from __future__ import annotations
 
-import base64
 import gc
 import io
 import json
 import struct
 import zlib
+from binascii import a2b_base64
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import orjson
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -31,7 +34,7 @@ from mcap.records import (
     Metadata,
     Schema,
 )
-from mcap.stream_reader import breakup_chunk
+from mcap.stream_reader import get_chunk_data_stream
 
 from ras_mav.errors import LogFormatError
 from ras_mav.plan import Plan
@@ -107,7 +110,8 @@ class FlightLog:
     - phases: (t_mono_ns, phase, detail) for each flight phase entered.
     - metadata: name -> {key: value} (run facts: version, endpoint, autopilot, start time).
     - attachments: name -> bytes.
-    - messages: topic -> [LoggedMessage] for every JSON message, decoded MAVLink included.
+    - messages: topic -> [LoggedMessage] for every JSON message, decoded MAVLink included;
+      each topic is decoded on first access (most analysis steps need few topics).
     - truncated: the file has no footer (the writer was killed); truncated_after_ns is the
       last recovered log time (wall ns), and chunks the number of complete chunks read.
     """
@@ -123,7 +127,7 @@ class FlightLog:
     phases: list[tuple[int, str, str]]
     metadata: dict[str, dict[str, str]]
     attachments: dict[str, bytes]
-    messages: dict[str, list[LoggedMessage]] = field(repr=False)
+    messages: Mapping[str, list[LoggedMessage]] = field(repr=False)
     truncated: bool = False
     truncated_after_ns: int | None = None
     chunks: int = 0
@@ -140,14 +144,26 @@ class FlightLog:
 def open_flight(path: str | Path) -> FlightLog:
     """Read a flight log; raise LogFormatError (one line) if it is not a usable MCAP file.
 
-    The cyclic garbage collector is paused meanwhile: a long log decodes into millions of
-    small acyclic dicts, and the collector's repeated full passes over them made loading
-    grow faster than linearly (measured 2x per message at 10 min of flight)."""
+    Decoding runs under `_decoding()` (see there)."""
+    with _decoding():
+        return _open_flight(Path(path))
+
+
+@contextmanager
+def _decoding() -> Iterator[None]:
+    """Pause the cyclic garbage collector while a log decodes, then freeze what exists.
+
+    A long log decodes into millions of small acyclic dicts and lists: the collector's
+    repeated full passes over them made loading grow faster than linearly (2x per message
+    at 10 min of flight), and made the analysis after it 2-3x slower. gc.freeze() moves
+    them out of the collector's generations; reference counting still frees them with the
+    log."""
     enabled = gc.isenabled()
     gc.disable()
     try:
-        return _open_flight(Path(path))
+        yield
     finally:
+        gc.freeze()
         if enabled:
             gc.enable()
 
@@ -173,7 +189,7 @@ class _Scan:
         self.path = path
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
-        self.messages: dict[str, list[LoggedMessage]] = {}
+        self.messages = LazyTopics(path)
         self.attachments: dict[str, bytes] = {}
         self.metadata: dict[str, dict[str, str]] = {}
         self.footer = False
@@ -223,17 +239,15 @@ class _Scan:
             if len(chunk.data) != len(body) - (8 * 4 + 4 + 4 + len(chunk.compression)):
                 raise ValueError("chunk length")
             try:
-                inner = breakup_chunk(chunk, validate_crc=True)
+                inner = _chunk_blob(chunk)
             except Exception:
                 raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {self.chunks + 1} "
                                      "fails its CRC or does not decompress") from None
-            for rec in inner:
-                if isinstance(rec, Schema):
-                    self.schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    self.channels[rec.id] = rec
-                elif isinstance(rec, Message):
-                    self.message(rec)
+            try:
+                self.chunk_records(inner)
+            except (struct.error, ValueError) as exc:
+                raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {self.chunks + 1} "
+                                     f"holds an undecodable record ({exc})") from None
             self.chunks += 1
         elif opcode == Opcode.ATTACHMENT:
             a = Attachment.read(stream)
@@ -250,19 +264,53 @@ class _Scan:
         elif opcode not in set(Opcode) and opcode < 0x80:
             raise ValueError(f"unknown opcode 0x{opcode:02x}")
 
-    def message(self, m: Message) -> None:
-        ch = self.channels.get(m.channel_id)
+    def chunk_records(self, blob: bytes) -> None:
+        """A chunk's records (decompressed) in order: schemas and channels are registered;
+        messages are cut out with one struct call each and go straight to their topic's raw
+        rows (mcap.records.Message's per-field reads were a third of the load time)."""
+        rows_of: dict[int, list[tuple[int, bytes]]] = {}
+        last = -1 if self.last_ns is None else self.last_ns
+        unpack_head, msg_head = _RECORD_HEAD.unpack_from, _MSG_HEAD.unpack_from
+        message, head = int(Opcode.MESSAGE), _MSG_HEAD.size + 9  # plain ints, no enum lookups
+        pos, length = 0, len(blob)
+        while pos < length:
+            opcode, size = unpack_head(blob, pos)
+            start, pos = pos, pos + 9 + size
+            if pos > length:
+                raise ValueError("a record runs past the chunk's end")
+            if opcode == message:
+                cid, _, t, _ = msg_head(blob, start + 9)
+                rows = rows_of.get(cid)
+                if rows is None:
+                    rows = rows_of[cid] = self.rows(cid)
+                rows.append((t, blob[start + head:pos]))
+                if t > last:
+                    last = t
+            elif opcode == Opcode.SCHEMA:
+                sc = Schema.read(ReadDataStream(io.BytesIO(blob[start + 9:pos])))
+                self.schemas[sc.id] = sc
+            elif opcode == Opcode.CHANNEL:
+                ch = Channel.read(ReadDataStream(io.BytesIO(blob[start + 9:pos])))
+                self.channels[ch.id] = ch
+                rows_of.pop(ch.id, None)  # a channel id redefined: look it up again
+        if last >= 0:
+            self.last_ns = last
+
+    def rows(self, channel_id: int) -> list[tuple[int, bytes]]:
+        ch = self.channels.get(channel_id)
         if ch is None:
-            raise ValueError(f"message on unknown channel {m.channel_id}")
-        data = json.loads(m.data) if ch.message_encoding == "json" else {"_raw": m.data}
-        self.messages.setdefault(ch.topic, []).append(LoggedMessage(m.log_time, data))
+            raise ValueError(f"message on unknown channel {channel_id}")
+        return self.messages.rows(ch.topic, ch.message_encoding == "json")
+
+    def message(self, m: Message) -> None:
+        self.rows(m.channel_id).append((m.log_time, m.data))
         self.last_ns = m.log_time if self.last_ns is None else max(self.last_ns, m.log_time)
 
     def result(self) -> FlightLog:
         msgs = self.messages
         frames = [LoggedFrame(
             t_mono_ns=d["t_mono_ns"], direction=d["direction"], index=d["index"],
-            raw=base64.b64decode(d["raw_b64"]), sysid=d["sysid"], compid=d["compid"],
+            raw=a2b_base64(d["raw_b64"]), sysid=d["sysid"], compid=d["compid"],
             seq=d["seq"], msgid=d["msgid"], name=d["name"], signed=d["signed"],
             crc_ok=d["crc_ok"]) for d in _merged(msgs, schemas.MAVLINK_RX, schemas.MAVLINK_TX)]
         plan = None
@@ -294,7 +342,70 @@ class _Scan:
         )
 
 
-def _merged(msgs: dict[str, list[LoggedMessage]], *topics: str) -> list[dict[str, Any]]:
+class LazyTopics(Mapping[str, list[LoggedMessage]]):
+    """topic -> [LoggedMessage], each topic's JSON decoded (orjson) when first looked up.
+
+    A message that is not JSON raises LogFormatError (one line) at that lookup."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._raw: dict[str, list[tuple[int, bytes]]] = {}
+        self._binary: set[str] = set()
+        self._decoded: dict[str, list[LoggedMessage]] = {}
+
+    def rows(self, topic: str, is_json: bool) -> list[tuple[int, bytes]]:
+        """The raw (log_time, data) rows of `topic`, to append to while reading."""
+        rows = self._raw.get(topic)
+        if rows is None:
+            rows = self._raw[topic] = []
+            if not is_json:
+                self._binary.add(topic)
+        return rows
+
+    def __getitem__(self, topic: str) -> list[LoggedMessage]:
+        done = self._decoded.get(topic)
+        if done is not None:
+            return done
+        rows = self._raw[topic]
+        with _decoding():
+            done = self._decode(topic, rows)
+        self._decoded[topic] = done
+        rows.clear()
+        return done
+
+    def _decode(self, topic: str, rows: list[tuple[int, bytes]]) -> list[LoggedMessage]:
+        if topic in self._binary:
+            done = [LoggedMessage(t, {"_raw": d}) for t, d in rows]
+        else:
+            loads = orjson.loads
+            try:
+                done = [LoggedMessage(t, loads(d)) for t, d in rows]
+            except orjson.JSONDecodeError as exc:
+                raise LogFormatError(f"{self.path}: damaged MCAP file: a message on {topic} "
+                                     f"is not JSON ({exc})") from None
+        return done
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._raw)
+
+    def __len__(self) -> int:
+        return len(self._raw)
+
+    def __contains__(self, topic: object) -> bool:
+        return topic in self._raw
+
+
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
+_MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+def _chunk_blob(chunk: Chunk) -> bytes:
+    """A chunk's records, decompressed and CRC-checked by mcap."""
+    stream, length = get_chunk_data_stream(chunk, validate_crc=True)
+    return bytes(stream.read(length))
+
+
+def _merged(msgs: Mapping[str, list[LoggedMessage]], *topics: str) -> list[dict[str, Any]]:
     rows = [m for t in topics for m in msgs.get(t, [])]
     rows.sort(key=lambda m: (m.data["t_mono_ns"], m.data["direction"], m.data["index"]))
     return [m.data for m in rows]
@@ -303,8 +414,8 @@ def _merged(msgs: dict[str, list[LoggedMessage]], *topics: str) -> list[dict[str
 def _vec(rows: list[dict[str, Any]], key: str) -> np.ndarray:
     if not rows:
         return np.zeros((0, 3))
-    return np.array([[np.nan if v is None else v for v in r.get(key) or (0.0, 0.0, 0.0)]
-                     for r in rows], float).reshape(-1, 3)
+    # numpy turns None (a non-finite value, logged as null) into nan with dtype float
+    return np.array([r.get(key) or (0.0, 0.0, 0.0) for r in rows], float).reshape(-1, 3)
 
 
 def _setpoints(rows: list[dict[str, Any]]) -> SetpointLog:
