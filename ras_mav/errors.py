@@ -40,6 +40,21 @@ class LogFormatError(RasMavError):
     """A flight log is not a usable MCAP file."""
 
 
+class TimeLimitError(RasMavError):
+    """A bounded piece of work (verifying a plan) ran past its time limit: not checked."""
+
+    exit_status = 1
+
+
+def _plain(value: object) -> object:
+    """numpy scalars and arrays as the Python numbers and lists they hold (no np.float64)."""
+    if hasattr(value, "dtype") and hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
 def _show(value: object) -> str:
-    text = repr(value)
+    text = repr(_plain(value))
     return text if len(text) <= 80 else text[:77] + "..."

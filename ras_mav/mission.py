@@ -1,7 +1,8 @@
 """Mission files (TOML) -> a Mission value, every key checked, defaults where sensible.
 
 A bad file raises MissionError naming the file, the key path, what was expected and what
-was found (DESIGN.md §3). Layout, with defaults:
+was found (DESIGN.md §3). Every number is checked against a physical range (RANGES, stated
+in the message) before anything is allocated from it. Layout, with defaults:
 
     name = "paper"                      # default: the file's stem
     [dynamics]  tau_s = 0.1, u_max = 1.0, v_max = 1.0
@@ -22,17 +23,48 @@ was found (DESIGN.md §3). Layout, with defaults:
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ras_mav import fileio
 from ras_mav.errors import MissionError
 from ras_mav.frames import AXES, FieldFrame
 from ras_mav.model import AvoidStrength, Box, DoubleIntegrator, Problem, Target
 from ras_mav.planning import registry
+
+# key path -> (lo, hi, unit): the range every mission number must lie in (closed).
+RANGES: dict[str, tuple[float, float, str]] = {
+    "dynamics.tau_s": (1e-3, 10.0, "s"),
+    "dynamics.u_max": (1e-3, 100.0, "units/s²"),
+    "dynamics.v_max": (1e-3, 100.0, "units/s"),
+    "coordinate": (-1e4, 1e4, "units"),  # every field, box, target and start coordinate
+    "target.v_tol": (1e-6, 100.0, "units/s"),
+    "avoid.margin": (0.0, 100.0, "units"),
+    "planner.time_limit_s": (1e-3, 86400.0, "s"),
+    "frame.m_per_unit": (1e-3, 1e3, "m"),
+    "frame.origin_ned_m": (-1e6, 1e6, "m"),
+    "frame.alt_m": (0.1, 1e4, "m"),
+    "frame.rate_hz": (1.0, 1000.0, "Hz"),
+    "flight.stay_s": (0.0, 3600.0, "s"),
+    "flight.speed": (0.01, 100.0, "x"),
+    "flight.track_error_max_m": (1e-3, 1e3, "m"),
+    "flight.disturbances.wind_ne_mps2": (-100.0, 100.0, "m/s²"),
+    "flight.disturbances.gust_mps2": (0.0, 100.0, "m/s²"),
+    "flight.disturbances.noise_pos_m": (0.0, 100.0, "m"),
+    "flight.disturbances.noise_vel_mps": (0.0, 100.0, "m/s"),
+    "flight.disturbances.lag_s": (0.0, 10.0, "s"),
+}
+MAX_BOXES = 200  # [[unsafe]] tables; the planners' cost grows with it
+MAX_SEED = 2**63 - 1
+DEFAULT_TIME_LIMIT_S = 60.0  # planning stops (TIMEOUT) after this unless [planner] says
+
+
+def range_text(key: str) -> str:
+    lo, hi, unit = RANGES[key]
+    return f"a number in [{lo:g}, {hi:g}] {unit}"
 
 
 @dataclass(frozen=True)
@@ -40,7 +72,7 @@ class PlannerConfig:
     name: str
     params: Any  # the selected planner's params dataclass
     seed: int = 0
-    time_limit_s: float | None = None
+    time_limit_s: float | None = DEFAULT_TIME_LIMIT_S
     per_planner: dict[str, Any] = field(default_factory=dict)  # name -> params dataclass
 
     def params_for(self, name: str) -> Any:
@@ -94,16 +126,10 @@ class Mission:
 def load_mission(path: str | Path) -> Mission:
     path = Path(path)
     src = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionError(src, "(file)", "an existing mission file", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(src, "(file)", "a readable UTF-8 TOML file", str(exc)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise MissionError(src, "(syntax)", "valid TOML", str(exc)) from None
+    text = fileio.read_text(path, "mission",
+                            lambda want, found: MissionError(src, "(file)", want, found))
+    data = fileio.loads_toml(text, lambda where, want, found: MissionError(src, where, want,
+                                                                           found))
     return parse_mission(data, src, text, path)
 
 
@@ -119,9 +145,9 @@ def parse_mission(
     dyn_t = r.table(data, "dynamics")
     r.known(dyn_t, "dynamics", {"tau_s", "u_max", "v_max"})
     dyn = DoubleIntegrator(
-        tau_s=r.positive(dyn_t, "dynamics.tau_s", 0.1),
-        u_max=r.positive(dyn_t, "dynamics.u_max", 1.0),
-        v_max=r.positive(dyn_t, "dynamics.v_max", 1.0),
+        tau_s=r.ranged(dyn_t, "dynamics.tau_s", 0.1),
+        u_max=r.ranged(dyn_t, "dynamics.u_max", 1.0),
+        v_max=r.ranged(dyn_t, "dynamics.v_max", 1.0),
     )
     field_t = r.table(data, "field")
     r.known(field_t, "field", {"x", "y"})
@@ -131,6 +157,9 @@ def parse_mission(
     unsafe_raw = data.get("unsafe", [])
     if not isinstance(unsafe_raw, list):
         raise MissionError(src, "unsafe", "an array of tables [[unsafe]]", unsafe_raw)
+    if len(unsafe_raw) > MAX_BOXES:
+        raise MissionError(src, "unsafe", f"at most {MAX_BOXES} boxes",
+                           f"{len(unsafe_raw)} boxes")
     unsafe = []
     for i, item in enumerate(unsafe_raw):
         key = f"unsafe[{i}]"
@@ -138,6 +167,10 @@ def parse_mission(
             raise MissionError(src, key, "a table with x and y", item)
         r.known(item, key, {"x", "y", "name"})
         box = Box(*r.interval(item, f"{key}.x"), *r.interval(item, f"{key}.y"))
+        if (box.x_hi <= field_box.x_lo or box.x_lo >= field_box.x_hi
+                or box.y_hi <= field_box.y_lo or box.y_lo >= field_box.y_hi):
+            raise MissionError(src, key, f"a box that overlaps the field {list(field_box.bounds)}",
+                               f"{list(box.bounds)}, wholly outside it")
         unsafe.append(box)
 
     tgt_t = r.table(data, "target")
@@ -145,12 +178,13 @@ def parse_mission(
     tbox = Box(*r.interval(tgt_t, "target.x", (4.0, 5.0)), *r.interval(tgt_t, "target.y",
                                                                         (4.0, 5.0)))
     r.inside(tbox, field_box, "target")
-    target = Target(tbox, r.positive(tgt_t, "target.v_tol", 0.1))
+    target = Target(tbox, r.ranged(tgt_t, "target.v_tol", 0.1))
 
     start_t = r.table(data, "start", required=True)
     r.known(start_t, "start", {"x", "y", "vx", "vy"})
     x0 = np.array([r.number(start_t, "start.x"), r.number(start_t, "start.vx", 0.0),
                    r.number(start_t, "start.y"), r.number(start_t, "start.vy", 0.0)])
+    x0 = x0.tolist()  # plain floats: messages show 1.5, not np.float64(1.5)
     fb = field_box
     if not (fb.x_lo <= x0[0] <= fb.x_hi and fb.y_lo <= x0[2] <= fb.y_hi):
         raise MissionError(src, "start", f"a position inside the field {list(field_box.bounds)}",
@@ -167,10 +201,9 @@ def parse_mission(
     r.known(avoid_t, "avoid", {"strength", "margin"})
     strength = r.choice(avoid_t, "avoid.strength", [s.value for s in AvoidStrength],
                         "continuous")
-    margin = r.number(avoid_t, "avoid.margin", 0.0)
-    if margin < 0:
-        raise MissionError(src, "avoid.margin", "a number >= 0", margin)
-    problem = Problem(dyn, field_box, tuple(unsafe), target, x0, AvoidStrength(strength), margin)
+    margin = r.ranged(avoid_t, "avoid.margin", 0.0)
+    problem = Problem(dyn, field_box, tuple(unsafe), target, np.array(x0),
+                      AvoidStrength(strength), margin)
 
     return Mission(
         name=name,
@@ -189,9 +222,7 @@ def _planner(r: _Reader, t: dict[str, Any]) -> PlannerConfig:
     known = registry.names()
     name = r.choice(t, "planner.name", known, registry.DEFAULT_PLANNER)
     seed = r.integer(t, "planner.seed", 0)
-    limit = t.get("time_limit_s")
-    if limit is not None:
-        limit = r.positive(t, "planner.time_limit_s")
+    limit = r.ranged(t, "planner.time_limit_s", DEFAULT_TIME_LIMIT_S)
     tables = {k: v for k, v in t.items() if isinstance(v, dict)}
     for key in tables:
         if key not in known:
@@ -225,6 +256,7 @@ def make_planner_params(name: str, values: dict[str, Any], src: str, prefix: str
             and isinstance(value, float)
         ):
             raise MissionError(src, f"{prefix}.{key}", f"a {type(default).__name__}", value)
+        _check_param_range(key, value, src, f"{prefix}.{key}")
     try:
         return spec.make_params(values)
     except (ValueError, TypeError) as exc:
@@ -233,26 +265,46 @@ def make_planner_params(name: str, values: dict[str, Any], src: str, prefix: str
                            values.get(key, values)) from None
 
 
+# Planner parameters: iteration counts, horizons and time limits bounded before any
+# allocation or search; any other number finite and within PARAM_DEFAULT_RANGE.
+PARAM_RANGES: dict[str, tuple[float, float]] = {
+    "max_iterations": (1, 1_000_000), "max_steps": (1, 100_000), "extend_steps": (1, 1000),
+    "coarse_factor": (1, 100), "head_steps": (0, 10_000), "window": (0, 100),
+    "max_up": (0, 100), "max_down": (0, 100), "time_limit_s": (1e-3, 86400.0),
+    "milp_time_limit_s": (1e-3, 86400.0), "compress_time_limit_s": (1e-3, 86400.0),
+    "coast_s": (0.0, 60.0), "slack": (1.0, 100.0), "estimate_scale": (1e-3, 100.0),
+    "margin": (0.0, 100.0), "goal_bias": (0.0, 1.0), "kp": (1e-6, 1e3),
+    "damping": (0.0, 1e3),
+}
+PARAM_DEFAULT_RANGE = (-1e6, 1e6)
+
+
+def _check_param_range(key: str, value: Any, src: str, key_path: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return
+    lo, hi = PARAM_RANGES.get(key, PARAM_DEFAULT_RANGE)
+    if not (math.isfinite(value) and lo <= value <= hi):
+        kind = "a whole number" if isinstance(value, int) else "a number"
+        raise MissionError(src, key_path, f"{kind} in [{lo:g}, {hi:g}]", value)
+
+
 def _frame(r: _Reader, data: dict[str, Any]) -> FieldFrame:
     explicit = "frame" in data
     t = r.table(data, "frame")
     r.known(t, "frame", {"m_per_unit", "origin_ned_m", "x_axis", "y_axis", "alt_m", "rate_hz"})
-    origin = t.get("origin_ned_m", [0.0, 0.0])
-    if (not isinstance(origin, list) or len(origin) != 2
-            or not all(_is_number(v) for v in origin)):
-        raise MissionError(r.src, "frame.origin_ned_m", "[north_m, east_m]", origin)
+    origin = r.pair(t, "frame.origin_ned_m", "[north_m, east_m]")
     x_axis = r.choice(t, "frame.x_axis", list(AXES), "east")
     y_axis = r.choice(t, "frame.y_axis", list(AXES), "north")
     if {x_axis, y_axis} in ({"north", "south"}, {"east", "west"}) or x_axis == y_axis:
         raise MissionError(r.src, "frame.y_axis", f"an axis perpendicular to x_axis ({x_axis})",
                            y_axis)
     return FieldFrame(
-        m_per_unit=r.positive(t, "frame.m_per_unit", 1.0),
-        origin_ned_m=(float(origin[0]), float(origin[1])),
+        m_per_unit=r.ranged(t, "frame.m_per_unit", 1.0),
+        origin_ned_m=origin,
         x_axis=x_axis,
         y_axis=y_axis,
-        alt_m=r.positive(t, "frame.alt_m", 2.0),
-        rate_hz=r.positive(t, "frame.rate_hz", 50.0),
+        alt_m=r.ranged(t, "frame.alt_m", 2.0),
+        rate_hz=r.ranged(t, "frame.rate_hz", 50.0),
         explicit=explicit and {"m_per_unit", "origin_ned_m", "alt_m"} <= set(t),
     )
 
@@ -263,25 +315,22 @@ def _flight(r: _Reader, t: dict[str, Any]) -> FlightConfig:
     d = r.table(t, "disturbances", key_path="flight.disturbances")
     r.known(d, "flight.disturbances", {"wind_ne_mps2", "gust_mps2", "noise_pos_m",
                                        "noise_vel_mps", "lag_s", "seed"})
-    wind = d.get("wind_ne_mps2", [0.0, 0.0])
-    if not isinstance(wind, list) or len(wind) != 2 or not all(_is_number(v) for v in wind):
-        raise MissionError(r.src, "flight.disturbances.wind_ne_mps2", "[north, east] in m/s²",
-                           wind)
+    wind = r.pair(d, "flight.disturbances.wind_ne_mps2", "[north, east] in m/s²")
     land = t.get("land", True)
     if not isinstance(land, bool):
         raise MissionError(r.src, "flight.land", "true or false", land)
     return FlightConfig(
-        stay_s=r.nonneg(t, "flight.stay_s", 5.0),
-        speed=r.positive(t, "flight.speed", 1.0),
+        stay_s=r.ranged(t, "flight.stay_s", 5.0),
+        speed=r.ranged(t, "flight.speed", 1.0),
         land=land,
-        track_error_max_m=r.positive(t, "flight.track_error_max_m", 1.0),
+        track_error_max_m=r.ranged(t, "flight.track_error_max_m", 1.0),
         headroom=_headroom(r, t),
         disturbances=Disturbances(
-            wind_ne_mps2=(float(wind[0]), float(wind[1])),
-            gust_mps2=r.nonneg(d, "flight.disturbances.gust_mps2", 0.0),
-            noise_pos_m=r.nonneg(d, "flight.disturbances.noise_pos_m", 0.0),
-            noise_vel_mps=r.nonneg(d, "flight.disturbances.noise_vel_mps", 0.0),
-            lag_s=r.nonneg(d, "flight.disturbances.lag_s", 0.0),
+            wind_ne_mps2=wind,
+            gust_mps2=r.ranged(d, "flight.disturbances.gust_mps2", 0.0),
+            noise_pos_m=r.ranged(d, "flight.disturbances.noise_pos_m", 0.0),
+            noise_vel_mps=r.ranged(d, "flight.disturbances.noise_vel_mps", 0.0),
+            lag_s=r.ranged(d, "flight.disturbances.lag_s", 0.0),
             seed=r.integer(d, "flight.disturbances.seed", 0),
         ),
     )
@@ -339,22 +388,40 @@ class _Reader:
             raise MissionError(self.src, key_path, "a number > 0", value)
         return value
 
-    def nonneg(self, t: dict[str, Any], key_path: str, default: float) -> float:
+    def ranged(self, t: dict[str, Any], key_path: str, default: float,
+               range_key: str | None = None) -> float:
+        """A number within RANGES[range_key or key_path], the range named in the error."""
+        key = range_key or key_path
         value = self.number(t, key_path, default)
-        if value < 0:
-            raise MissionError(self.src, key_path, "a number >= 0", value)
+        lo, hi, _ = RANGES[key]
+        if not lo <= value <= hi:
+            raise MissionError(self.src, key_path, range_text(key), value)
         return value
+
+    def pair(self, t: dict[str, Any], key_path: str, what: str) -> tuple[float, float]:
+        value = t.get(self._leaf(key_path), [0.0, 0.0])
+        if not isinstance(value, list) or len(value) != 2 or not all(_is_number(v)
+                                                                     for v in value):
+            raise MissionError(self.src, key_path, what, value)
+        lo, hi, unit = RANGES[key_path]
+        if not all(lo <= v <= hi for v in value):
+            raise MissionError(self.src, key_path, f"{what} within [{lo:g}, {hi:g}] {unit}",
+                               value)
+        return float(value[0]), float(value[1])
 
     def integer(self, t: dict[str, Any], key_path: str, default: int) -> int:
         value = t.get(self._leaf(key_path), default)
-        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-            raise MissionError(self.src, key_path, "a whole number >= 0", value)
+        if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= MAX_SEED:
+            raise MissionError(self.src, key_path, f"a whole number in [0, {MAX_SEED}]", value)
         return value
 
     def string(self, t: dict[str, Any], key_path: str, default: str) -> str:
         value = t.get(self._leaf(key_path), default)
         if not isinstance(value, str):
             raise MissionError(self.src, key_path, "a string", value)
+        if len(value) > 4096:
+            raise MissionError(self.src, key_path, "a string of at most 4096 characters",
+                               f"{len(value)} characters")
         return value
 
     def choice(self, t: dict[str, Any], key_path: str, options: list[str], default: str) -> str:
@@ -374,6 +441,10 @@ class _Reader:
         lo, hi = float(value[0]), float(value[1])
         if not lo < hi:
             raise MissionError(self.src, key_path, "lo < hi", value)
+        c_lo, c_hi, unit = RANGES["coordinate"]
+        if not (c_lo <= lo and hi <= c_hi):
+            raise MissionError(self.src, key_path, f"[lo, hi] within [{c_lo:g}, {c_hi:g}] {unit}",
+                               value)
         return lo, hi
 
     def inside(self, box: Box, outer: Box, key_path: str) -> None:

@@ -2,19 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ras_mav import fileio
 from ras_mav.errors import PlanFormatError
 
 FORMAT_TAG = "ras-mav.plan/1"
+MAX_STEPS = 100_000  # steps in a plan file; checked before any array is built
+TAU_RANGE_S = (1e-3, 10.0)  # as a mission's dynamics.tau_s
 
 
 @dataclass
@@ -68,7 +68,7 @@ class Plan:
 
     def write(self, path: str | Path) -> Path:
         """Write atomically: a crash never leaves a half-written plan.json."""
-        return write_json_atomic(path, self.to_dict())
+        return fileio.write_json_atomic(path, self.to_dict())
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<plan>") -> Plan:
@@ -77,8 +77,14 @@ class Plan:
         if data.get("format") != FORMAT_TAG:
             raise PlanFormatError(source, "format", f'"{FORMAT_TAG}"', data.get("format"))
         tau = _number(data, "tau", source)
-        if not tau > 0:
-            raise PlanFormatError(source, "tau", "a positive number", tau)
+        if not TAU_RANGE_S[0] <= tau <= TAU_RANGE_S[1]:
+            raise PlanFormatError(source, "tau", f"a number in [{TAU_RANGE_S[0]:g}, "
+                                  f"{TAU_RANGE_S[1]:g}] s", tau)
+        for key in ("inputs", "states"):
+            value = data.get(key)
+            if isinstance(value, list) and len(value) > MAX_STEPS + 1:
+                raise PlanFormatError(source, key, f"at most {MAX_STEPS} steps",
+                                      f"{len(value)} rows")
         x0 = _array(data, "x0", (4,), source)
         inputs = _array(data, "inputs", (-1, 2), source)
         states = _array(data, "states", (len(inputs) + 1, 4), source)
@@ -91,6 +97,13 @@ class Plan:
         seed = data.get("seed")
         if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)):
             raise PlanFormatError(source, "seed", "an integer or null", seed)
+        for key in ("params", "stats"):
+            if data.get(key) is not None and not isinstance(data[key], dict):
+                raise PlanFormatError(source, key, "a JSON object or null",
+                                      type(data[key]).__name__)
+        mission = data.get("mission")
+        if mission is not None and not isinstance(mission, str):
+            raise PlanFormatError(source, "mission", "a string or null", mission)
         return cls(
             tau_s=tau,
             x0=x0,
@@ -101,41 +114,17 @@ class Plan:
             params=dict(data.get("params") or {}),
             seed=seed,
             stats=dict(data.get("stats") or {}),
-            mission=data.get("mission"),
+            mission=mission,
         )
 
     @classmethod
     def read(cls, path: str | Path) -> Plan:
         source = str(path)
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise PlanFormatError(source, "(file)", "an existing plan file",
-                                  "no such file") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise PlanFormatError(source, "(file)", "a readable UTF-8 file", str(exc)) from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            where = f"line {exc.lineno} column {exc.colno}"
-            raise PlanFormatError(source, where, "valid JSON", exc.msg) from None
+        text = fileio.read_text(path, "plan",
+                                lambda want, found: PlanFormatError(source, "(file)", want, found))
+        data = fileio.loads_json(text, lambda where, want, found: PlanFormatError(
+            source, where, want, found))
         return cls.from_dict(data, source)
-
-
-def write_json_atomic(path: str | Path, data: Any) -> Path:
-    """Write JSON to a temporary file beside `path`, then rename it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=1, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _number(data: dict[str, Any], key: str, source: str) -> float:
@@ -148,6 +137,8 @@ def _number(data: dict[str, Any], key: str, source: str) -> float:
 def _array(data: dict[str, Any], key: str, shape: tuple[int, ...], source: str) -> np.ndarray:
     value = data.get(key)
     want = "×".join("N" if s < 0 else str(s) for s in shape)
+    if not _numbers_only(value, len(shape)):
+        raise PlanFormatError(source, key, f"a {want} array of numbers", value)
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -160,3 +151,13 @@ def _array(data: dict[str, Any], key: str, shape: tuple[int, ...], source: str) 
     if not np.all(np.isfinite(arr)):
         raise PlanFormatError(source, key, "finite numbers", "NaN or infinity")
     return arr
+
+
+def _numbers_only(value: Any, ndim: int) -> bool:
+    """Lists nested `ndim` deep of JSON numbers only: no strings or booleans that numpy
+    would quietly turn into floats."""
+    if not isinstance(value, list):
+        return False
+    if ndim == 1:
+        return all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    return all(_numbers_only(v, ndim - 1) for v in value)

@@ -6,6 +6,7 @@ writes one PNG; none of them shows a window.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -16,6 +17,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
+from ras_mav.fileio import write_atomic  # noqa: E402
 from ras_mav.model import Problem  # noqa: E402
 from ras_mav.plan import Plan  # noqa: E402
 from ras_mav.planning.tree import PlannerTree  # noqa: E402
@@ -139,11 +141,8 @@ def plan_figures(problem: Problem, plan: Plan | None, tree: PlannerTree | None, 
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=_DPI)
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=_DPI)
     plt.close(fig)
-    tmp.replace(path)
-    return path
+    return write_atomic(path, png.getvalue())

@@ -11,16 +11,14 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ras_mav.fileio import write_atomic, write_json_atomic
 from ras_mav.link import _protocol as P
-from ras_mav.plan import write_json_atomic
 
 FORMAT_TAG = "ras-mav.setpoints/1"
 
@@ -103,22 +101,10 @@ class SetpointStream:
         return write_json_atomic(path, self.to_dict())
 
     def write_csv(self, path: str | Path) -> Path:
-        return write_text_atomic(path, self.csv_text())
+        return write_atomic(path, self.csv_text())
 
     def write(self, path: str | Path) -> Path:
         """CSV for a .csv path, JSON otherwise; atomically either way."""
         return self.write_csv(path) if str(path).lower().endswith(".csv") else self.write_json(path)
 
 
-def write_text_atomic(path: str | Path, text: str) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path

@@ -8,11 +8,13 @@ axis of the parabola lies inside the box (the planners use a root-candidate test
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ras_mav.errors import TimeLimitError
 from ras_mav.model import AvoidStrength, Box, Problem
 from ras_mav.plan import Plan
 
@@ -94,21 +96,27 @@ class Verdict:
         return lines
 
 
-def simulate(tau_s: float, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-    """Exact per-axis double integrator, written out here on purpose (not model.dynamics)."""
+def simulate(tau_s: float, x0: np.ndarray, inputs: np.ndarray,
+             deadline: float | None = None) -> np.ndarray:
+    """Exact per-axis double integrator, written out here on purpose (not model.dynamics).
+    `deadline` (time.monotonic()) bounds the work: past it, TimeLimitError."""
     inputs = np.asarray(inputs, float).reshape(-1, 2)
     out = np.empty((len(inputs) + 1, 4))
     out[0] = x0
     for k, (ux, uy) in enumerate(inputs):
+        if deadline is not None and k % 4096 == 0 and time.monotonic() > deadline:
+            raise TimeLimitError(f"verification stopped at step {k} of {len(inputs)}: past "
+                                 "its time limit (raise it with --time-limit)")
         px, vx, py, vy = out[k]
         out[k + 1] = (px + vx * tau_s + 0.5 * ux * tau_s**2, vx + ux * tau_s,
                       py + vy * tau_s + 0.5 * uy * tau_s**2, vy + uy * tau_s)
     return out
 
 
-def verify(problem: Problem, plan: Plan) -> Verdict:
-    """Re-simulate plan.inputs from plan.x0 and check the spec of `problem`."""
-    resim = simulate(plan.tau_s, plan.x0, plan.inputs)
+def verify(problem: Problem, plan: Plan, deadline: float | None = None) -> Verdict:
+    """Re-simulate plan.inputs from plan.x0 and check the spec of `problem` (by `deadline`,
+    a time.monotonic() value, else TimeLimitError)."""
+    resim = simulate(plan.tau_s, plan.x0, plan.inputs, deadline)
     checks: dict[str, Check] = {}
     if abs(plan.tau_s - problem.dynamics.tau_s) > 1e-12:
         checks["states"] = Check("states", False, 0, 0.0,

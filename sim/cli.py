@@ -7,6 +7,7 @@ counters line on exit (Ctrl-C, SIGTERM or --duration). Exit 0 on a clean stop.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import stat
 import sys
@@ -54,20 +55,47 @@ def _hostport(text: str) -> tuple[str, int]:
 
 
 def _positive(text: str) -> float:
-    v = float(text)
-    if not v > 0:
-        raise argparse.ArgumentTypeError("must be > 0")
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, found {text!r}") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, found {text!r}")
     return v
 
 
+def _ranged(lo: float, hi: float, integer: bool = False):
+    """A number in [lo, hi] (no nan, no inf), the range named in the error."""
+    span = f"[{int(lo)}, {int(hi)}]" if integer else f"[{lo:g}, {hi:g}]"
+    want = f"a whole number in {span}" if integer else f"a number in {span}"
+
+    def parse(text: str) -> float:
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {want}, found {text!r}") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise argparse.ArgumentTypeError(f"expected {want}, found {text!r}")
+        return v
+
+    return parse
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (not the whole usage text)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="sitl",
         description="Double-integrator multicopter SITL speaking MAVLink 2 over UDP (PX4-like).",
     )
     p.add_argument("--autopilot", choices=sorted(PERSONAS), default="px4")
-    p.add_argument("--speed", type=_positive, default=1.0, help="vehicle clock speed factor")
-    p.add_argument("--instance", type=int, default=0, help="added to all default ports")
+    p.add_argument("--speed", type=_ranged(0.01, 100), default=1.0,
+                   help="vehicle clock speed factor, 0.01-100")
+    p.add_argument("--instance", type=_ranged(0, 1000, True), default=0,
+                   help="added to all default ports, 0-1000")
     p.add_argument(
         "--start",
         type=_floats(3, "start"),
@@ -92,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--listen",
-        type=int,
+        type=_ranged(0, 65535, True),
         default=None,
         metavar="PORT",
         help="local UDP port (default 14580+instance, 0 = ephemeral)",
@@ -112,15 +140,16 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SIGMA[,TAU_S]",
         help="gust acceleration std (m/s^2) and correlation time (s)",
     )
-    p.add_argument("--noise-pos", type=float, default=0.0, metavar="M")
-    p.add_argument("--noise-vel", type=float, default=0.0, metavar="MPS")
-    p.add_argument("--lag-s", type=float, default=0.0, metavar="S", help="actuator lag tau")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise-pos", type=_ranged(0, 100), default=0.0, metavar="M")
+    p.add_argument("--noise-vel", type=_ranged(0, 100), default=0.0, metavar="MPS")
+    p.add_argument("--lag-s", type=_ranged(0, 10), default=0.0, metavar="S",
+                   help="actuator lag tau")
+    p.add_argument("--seed", type=_ranged(0, 2**63 - 1, True), default=0)
     p.add_argument("--signing-key", default=None, metavar="HEX64")
     p.add_argument("--signing-key-file", type=Path, default=None, metavar="PATH")
     p.add_argument("--accel-max", type=_positive, default=1.0, help="horizontal, m/s^2 per axis")
     p.add_argument("--speed-max", type=_positive, default=1.0, help="horizontal, m/s per axis")
-    p.add_argument("--physics-hz", type=float, default=250.0)
+    p.add_argument("--physics-hz", type=_ranged(10, 10000), default=250.0)
     p.add_argument(
         "--duration",
         type=_positive,

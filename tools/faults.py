@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from ras_mav.errors import LogFormatError  # noqa: E402
+from ras_mav.fileio import write_json_atomic  # noqa: E402
 from ras_mav.mission import load_mission  # noqa: E402
 from ras_mav.record.reader import open_flight  # noqa: E402
 from ras_mav.relay import Faults, Relay  # noqa: E402
@@ -160,11 +161,10 @@ def run_case(case: Case, mission_path: Path, speed: float, seed: int, work: Path
 
     def write_stats() -> None:
         while not stop_stats.is_set():
-            tmp = stats_file.with_suffix(".tmp")
-            tmp.write_text(json.dumps(relay.stats.to_dict()))
-            tmp.replace(stats_file)
+            write_json_atomic(stats_file, relay.stats.to_dict())
             time.sleep(0.2)
 
+    write_json_atomic(stats_file, relay.stats.to_dict())  # there before fly checks --attach
     threading.Thread(target=write_stats, daemon=True).start()
     log = work / "flight.mcap"
     fly = subprocess.Popen(

@@ -13,9 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import struct
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -23,27 +21,12 @@ import numpy as np
 
 from ras_mav.analyze.report import FlightReport
 from ras_mav.analyze.spec import interp_track
+from ras_mav.fileio import write_atomic
 from ras_mav.record import FlightLog
 
 _MAX_INLINE = 8  # arrays longer than this become one JSON cell
 
 
-def write_atomic(path: str | Path, data: bytes) -> Path:
-    """Write beside `path` and rename into place; the mode follows the umask."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def flatten(data: Any, prefix: str = "") -> dict[str, Any]:

@@ -2,14 +2,40 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from ras_mav.errors import UsageError
+
+
+def number(lo: float, hi: float, unit: str = "",
+           integer: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number (or whole number) in [lo, hi], the range in the
+    message. nan, inf and anything outside are refused in one line (exit 2)."""
+    kind = "a whole number" if integer else "a number"
+    span = f"[{int(lo)}, {int(hi)}]" if integer else f"[{lo:g}, {hi:g}]"
+    want = f"{kind} in {span}{' ' + unit if unit else ''}"
+
+    def parse(text: str) -> float:
+        try:
+            value: float = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {want}, found {text!r}") from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise argparse.ArgumentTypeError(f"expected {want}, found {text!r}")
+        return value
+
+    return parse
+
+
+SEED = number(0, 2**63 - 1, integer=True)
+TIME_LIMIT_S = number(1e-3, 86400, "s")
 
 
 def parse_floats(option: str, text: str, count: int, what: str) -> np.ndarray:

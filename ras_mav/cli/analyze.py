@@ -12,8 +12,8 @@ from pathlib import Path
 
 from ras_mav.analyze import export, report
 from ras_mav.analyze.salvage import salvage
-from ras_mav.cli._common import print_json
-from ras_mav.errors import UsageError
+from ras_mav.cli._common import number, print_json
+from ras_mav.fileio import check_output, check_output_dir, write_atomic
 from ras_mav.record import open_flight
 
 
@@ -27,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("log", help="flight log (.mcap) written by ras-mav fly or replay")
     p.add_argument("--report", metavar="OUT.html", help="write a self-contained HTML report")
     p.add_argument("--csv", metavar="DIR", help="write one CSV per topic and merged.csv")
-    p.add_argument("--rate", type=float, default=20.0, metavar="HZ",
+    p.add_argument("--rate", type=number(0.01, 1000, "Hz"), default=20.0, metavar="HZ",
                    help="clock of merged.csv (default 20 Hz)")
     p.add_argument("--tlog", metavar="OUT.tlog", help="export every frame as a QGC .tlog")
     p.add_argument("--figures", metavar="DIR", help="write the report's figures as PNG files")
@@ -36,14 +36,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="compare the metrics and overlay the flown path of another log")
     p.add_argument("--salvage", metavar="OUT.mcap",
                    help="write the recoverable part of a damaged log as a complete file")
-    p.add_argument("--threshold", type=float, default=report.M.TRACK_THRESHOLD_M,
+    p.add_argument("--threshold", type=number(1e-6, 1000, "m"),
+                   default=report.M.TRACK_THRESHOLD_M,
                    metavar="M", help="tracking error threshold, m (default 0.1)")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.rate > 0:
-        raise UsageError("--rate", "a positive number of Hz", args.rate)
+    for option, path in (("--report", args.report), ("--tlog", args.tlog),
+                         ("--salvage", args.salvage)):
+        if path:
+            check_output(path, option)
+    for option, path in (("--csv", args.csv), ("--figures", args.figures)):
+        if path:
+            check_output_dir(path, option)
     from ras_mav.analyze import html  # matplotlib: only when a figure is drawn
 
     log = open_flight(args.log)
@@ -60,9 +66,7 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.figures)
         out.mkdir(parents=True, exist_ok=True)
         for name, png in html.figures(rep, base).items():
-            tmp = out / f".{name}.png.tmp"
-            tmp.write_bytes(png)
-            tmp.replace(out / f"{name}.png")
+            write_atomic(out / f"{name}.png", png, "--figures")
         print(f"analyze: figures in {out}", file=sys.stderr)
     if args.csv:
         files = export.write_csv_dir(rep, args.csv, args.rate)

@@ -6,9 +6,10 @@ import argparse
 import math
 from pathlib import Path
 
-from ras_mav.cli._common import print_json
-from ras_mav.compiler import check_plan_for_mission, compile_plan
+from ras_mav.cli._common import number, print_json
+from ras_mav.compiler import check_plan_for_mission, compile_plan, stretch_factor
 from ras_mav.errors import UsageError
+from ras_mav.fileio import check_output
 from ras_mav.mission import load_mission
 from ras_mav.plan import Plan
 from ras_mav.setpoints import VehicleLimits
@@ -22,39 +23,43 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        "limits are lower than the plan needs.")
     p.add_argument("plan", help="plan.json from `ras-mav plan`")
     p.add_argument("--mission", required=True, help="the mission file the plan was made for")
-    p.add_argument("--rate", type=float, help="setpoint rate in Hz (default: the mission's)")
+    p.add_argument("--rate", type=number(1, 1000, "Hz"),
+                   help="setpoint rate in Hz, 1-1000 (default: the mission's)")
     p.add_argument("--out", help="output file, .csv or .json (default: out/setpoints.csv and "
                    "out/setpoints.json)")
-    p.add_argument("--accel-max", type=float, metavar="MPS2",
+    p.add_argument("--accel-max", type=number(0.01, 100, "m/s²"), metavar="MPS2",
                    help="vehicle acceleration limit per horizontal axis (m/s²)")
-    p.add_argument("--speed-max", type=float, metavar="MPS",
+    p.add_argument("--speed-max", type=number(0.01, 100, "m/s"), metavar="MPS",
                    help="vehicle speed limit per horizontal axis (m/s)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(run=run)
 
 
-def _positive(option: str, value: float | None) -> float | None:
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise UsageError(option, "a positive number", value)
-    return value
+MAX_SETPOINTS = 1_000_000  # about 80 MB of arrays; 5.5 hours at 50 Hz
 
 
 def run(args: argparse.Namespace) -> int:
+    outs = [Path(args.out)] if args.out else [Path("out/setpoints.csv"),
+                                              Path("out/setpoints.json")]
+    if args.out and outs[0].suffix.lower() not in (".csv", ".json"):
+        raise UsageError("--out", "a file name ending in .csv or .json", args.out)
+    for out in outs:
+        check_output(out, "--out")
     mission = load_mission(args.mission)
     plan = Plan.read(args.plan)
     check_plan_for_mission(mission, plan, args.plan)
-    rate = _positive("--rate", args.rate)
-    accel = _positive("--accel-max", args.accel_max)
-    speed = _positive("--speed-max", args.speed_max)
+    rate, accel, speed = args.rate, args.accel_max, args.speed_max
     limits = None
     if accel is not None or speed is not None:
         limits = VehicleLimits(accel or math.inf, speed or math.inf)
+    count = plan.duration_s * stretch_factor(plan, mission.frame, limits) * (
+        rate or mission.frame.rate_hz)
+    if count > MAX_SETPOINTS:
+        raise UsageError("--rate" if rate else args.plan, f"a stream of at most {MAX_SETPOINTS} "
+                         "setpoints (plan duration x time stretch x rate)", f"{count:.0f}")
     stream = compile_plan(plan, mission.frame, limits, rate_hz=rate)
     if args.out:
-        out = Path(args.out)
-        if out.suffix.lower() not in (".csv", ".json"):
-            raise UsageError("--out", "a file name ending in .csv or .json", args.out)
-        files = [stream.write(out)]
+        files = [stream.write(outs[0])]
     else:
         files = [stream.write_csv("out/setpoints.csv"), stream.write_json("out/setpoints.json")]
     summary = {

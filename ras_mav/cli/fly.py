@@ -3,16 +3,21 @@
 `--sitl` runs the built-in SITL as a child process (`python -m sim`) at the mission's start
 with its speed factor and disturbances, and always stops it; `--connect URL` flies a real
 endpoint and refuses to without an explicit [frame] in the mission.
+
+The log is recorded into a temporary file beside `--log` and renamed over it when the
+vehicle first answers: a bad URL or a silent endpoint never touches the previous log, while
+a ground killed mid-flight still leaves its truncated log at the `--log` path.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
+from typing import Any
 
-from ras_mav.cli._common import print_json
+from ras_mav import fileio
+from ras_mav.cli._common import number, print_json
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
@@ -42,12 +47,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--connect", metavar="URL",
                        help="pymavlink URL: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
                        "serial device")
-    p.add_argument("--speed", type=float, help="SITL speed factor (default: the mission's)")
+    p.add_argument("--speed", type=number(0.01, 100), help="SITL speed factor, 0.01-100 "
+                   "(default: the mission's)")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4",
                    help="SITL persona (with --sitl)")
     p.add_argument("--log", default="out/flight.mcap", help="flight log (default out/flight.mcap)")
     p.add_argument("--hold", action="store_true", help="hold in the target instead of landing")
-    p.add_argument("--timeout", type=float, default=5.0, help="heartbeat wait, s (default 5)")
+    p.add_argument("--timeout", type=number(0.01, 3600, "s"), default=5.0,
+                   help="heartbeat wait, s (default 5)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--signing-key-file", metavar="FILE",
                    help="MAVLink 2 signing key (32 bytes or 64 hex digits, chmod 600): sign "
@@ -59,17 +66,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    log = fileio.check_output(args.log, "--log")
+    attachments = [(Path(name), fileio.read_bytes(name, "attachment", _attach_error(name)))
+                   for name in args.attach]
     mission, plan = _mission_and_plan(args)
     speed = args.speed if args.speed is not None else mission.flight.speed
-    if not (math.isfinite(speed) and speed > 0):
-        raise UsageError("--speed", "a positive number", args.speed)
-    if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise UsageError("--timeout", "a positive number of seconds", args.timeout)
     if args.connect is not None and not mission.frame.explicit:
         raise UsageError("--connect", "a mission with an explicit [frame] (m_per_unit, "
                          "origin_ned_m, alt_m) to fly a real endpoint",
                          f"no complete [frame] in {mission.path}")
-    log = Path(args.log)
     key = load_key_file(args.signing_key_file) if args.signing_key_file else None
     sitl = None
     try:
@@ -79,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
             sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file)
             clock_rate = speed
         sitl_meta = sitl.options.to_metadata() if sitl is not None else None
-        result = _fly_logged(mission, plan, url, log, args, clock_rate, key, sitl_meta)
+        result = _fly_logged(mission, plan, url, log, args, clock_rate, key, sitl_meta,
+                             attachments)
     finally:
         if sitl is not None:
             sitl.stop()
@@ -119,7 +125,8 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
 
 def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argparse.Namespace,
                 clock_rate: float | None, key: bytes | None = None,
-                sitl_meta: dict[str, str] | None = None) -> FlightResult:
+                sitl_meta: dict[str, str] | None = None,
+                attachments: list[tuple[Path, bytes]] = ()) -> FlightResult:  # type: ignore
     tty = sys.stderr.isatty()
 
     def progress(line: str) -> None:
@@ -132,9 +139,18 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
                 sys.stderr.write("\n")
             print(line, flush=True)
 
-    rec = Recorder(log).start()
+    tmp = fileio.new_temp(log, "--log")
+    rec = Recorder(tmp).start()
+    promoted: list[bool] = []
+
+    def tap(frame: Any) -> None:
+        rec.frame(frame)
+        if not promoted and frame.direction == "rx":  # the vehicle answered: the log is real
+            promoted.append(True)
+            fileio.promote(tmp, log, "--log")
+
     try:
-        link = open_link(url, tap=rec.frame, signing_key=key)
+        link = open_link(url, tap=tap, signing_key=key)
         rec.metadata("signing", {"enabled": str(key is not None).lower(),
                                  "key_id": link.signing_key_id or ""})
         if sitl_meta is not None:
@@ -150,17 +166,24 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
             if tty:
                 sys.stderr.write("\n")
     finally:
-        for name in args.attach:
-            _attach(rec, Path(name))
+        for path, data in attachments:
+            _attach(rec, path, data)
         rec.close()
+        if not promoted:  # nothing answered: leave the previous log as it was
+            tmp.unlink(missing_ok=True)
 
 
-def _attach(rec: Recorder, path: Path) -> None:
+def _attach_error(name: str) -> Any:
+    return lambda want, found: UsageError("--attach", want, f"{name}: {found}")
+
+
+def _attach(rec: Recorder, path: Path, data: bytes) -> None:
+    """Attach the file as it is now (a relay's counters change until the end); fall back
+    to what was read at the start if it can no longer be read."""
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        rec.log(f"could not attach {path}: {exc.strerror}", 3)
-        return
+        data = fileio.read_bytes(path, "attachment", _attach_error(str(path)))
+    except UsageError as exc:
+        rec.log(f"attached {path} as read at the start: {exc}", 3)
     media = "application/json" if path.suffix == ".json" else "application/octet-stream"
     rec.attach(path.name, data, media)
 

@@ -1,7 +1,9 @@
 """`ras-mav SUBCOMMAND ...`: exit 0 success, 1 the spec or the flight failed, 2 bad input.
 
 Each subcommand module has `add_parser(subparsers)` and `run(args) -> int`; errors of the
-RasMavError family become one line on stderr and exit 2, never a traceback.
+RasMavError family become one line on stderr and exit 2, never a traceback. Any other
+exception is a bug: one line, a hint to report it, exit 1 (`--debug` prints the traceback).
+Every subcommand takes `--debug` and `--max-input-mb` (the size limit of every input file).
 """
 
 from __future__ import annotations
@@ -10,8 +12,10 @@ import argparse
 import importlib
 import os
 import sys
+import traceback
 
-from ras_mav import __version__
+from ras_mav import __version__, fileio
+from ras_mav.cli._common import number
 from ras_mav.errors import RasMavError
 
 SUBCOMMANDS = ("plan", "verify", "compile", "sitl", "fly", "analyze", "replay", "relay")
@@ -28,9 +32,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"ras-mav {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=_Parser)
+    parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="print the traceback of an internal error")
     for name in SUBCOMMANDS:
         module = importlib.import_module(f"ras_mav.cli.{name}")
         module.add_parser(sub)
+    for name, p in sub.choices.items():
+        if name == "sitl":
+            continue
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="print the traceback of an internal error")
+        p.add_argument("--max-input-mb", type=number(0.001, 1e6, "MB"), default=None,
+                       metavar="MB", help="size limit of every input file (defaults: mission "
+                       "1, plan 64, log 1024 MB)")
     return parser
 
 
@@ -41,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return sitl_main(argv[1:])
     args = build_parser().parse_args(argv)
+    fileio.set_input_limit_mb(getattr(args, "max_input_mb", None))
     try:
         return int(args.run(args))
     except RasMavError as exc:
@@ -56,6 +71,18 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"ras-mav {args.command}: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print(f"ras-mav {args.command}: error: out of memory (please report it with the "
+              "command line and its input files)", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: say so in one line, never a bare traceback
+        if getattr(args, "debug", False):
+            traceback.print_exc()
+        text = " ".join(str(exc).split())[:200]
+        print(f"ras-mav {args.command}: internal error: {type(exc).__name__}: {text} (a bug: "
+              "please report it with the command line and its input files; --debug shows the "
+              "traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

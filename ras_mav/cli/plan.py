@@ -6,8 +6,9 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from ras_mav.cli._common import parse_floats, parse_param, print_json
+from ras_mav.cli._common import SEED, TIME_LIMIT_S, number, parse_floats, parse_param, print_json
 from ras_mav.errors import MissionError, UsageError
+from ras_mav.fileio import check_output, check_output_dir
 from ras_mav.mission import load_mission, make_planner_params
 from ras_mav.planning import registry, solve_mission
 from ras_mav.planning.contingency import contingency_fraction
@@ -20,11 +21,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        "plan with the independent verifier, write plan.json and the figures.")
     p.add_argument("mission", help="mission file (TOML), e.g. missions/paper.toml")
     p.add_argument("--planner", help=f"planner name: {', '.join(registry.names())}")
-    p.add_argument("--seed", type=int, help="random seed (default: the mission's)")
+    p.add_argument("--seed", type=SEED, help="random seed (default: the mission's)")
     p.add_argument("--start", metavar="X,VX,Y,VY", help="start state, overrides the mission's")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="planner parameter, repeatable (e.g. --param goal_bias=0.1)")
-    p.add_argument("--max-iterations", type=int, help="shorthand for --param max_iterations=N")
+    p.add_argument("--max-iterations", type=number(1, 1_000_000, integer=True),
+                   help="shorthand for --param max_iterations=N")
+    p.add_argument("--time-limit", type=TIME_LIMIT_S, metavar="S",
+                   help="stop planning (TIMEOUT) after S seconds (default: the mission's "
+                   "[planner] time_limit_s, else 60)")
     p.add_argument("--contingency", action="store_true",
                    help="every plan state keeps a clear failsafe stop (1 s coast, then full "
                    "braking); shorthand for --param contingency=true")
@@ -35,12 +40,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = check_output_dir(args.out, "--out")
+    check_output(out / "plan.json", "--out")
     mission = load_mission(args.mission)
+    if args.time_limit is not None:
+        mission = dataclasses.replace(mission, planner=dataclasses.replace(
+            mission.planner, time_limit_s=args.time_limit))
     name = args.planner or mission.planner.name
     if name not in registry.names():
         raise UsageError("--planner", f"one of {registry.names()}", name)
-    if args.seed is not None and args.seed < 0:
-        raise UsageError("--seed", "a whole number >= 0", args.seed)
     values = dict(parse_param("--param", t) for t in args.param)
     if args.max_iterations is not None:
         values["max_iterations"] = args.max_iterations
@@ -54,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     except MissionError as exc:
         raise UsageError(exc.key_path, exc.expected, exc.found) from None
     x0 = None
-    if args.start:
+    if args.start is not None:
         x0 = parse_floats("--start", args.start, 4, "x, vx, y, vy")
         problem = mission.problem.with_start(x0)
         from ras_mav.planning.base import start_problem
@@ -65,7 +73,6 @@ def run(args: argparse.Namespace) -> int:
 
     result = solve_mission(mission, planner=name, params=params, seed=args.seed, x0=x0)
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
-    out = Path(args.out)
     verdict = verify(problem, result.plan) if result.plan is not None else None
     files: list[Path] = []
     if result.plan is not None:

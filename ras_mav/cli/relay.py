@@ -9,8 +9,9 @@ import signal
 import sys
 import time
 
+from ras_mav.cli._common import SEED, number
 from ras_mav.errors import UsageError
-from ras_mav.plan import write_json_atomic
+from ras_mav.fileio import check_output, write_json_atomic
 from ras_mav.relay import Faults, Relay, parse_outage
 
 _KEYS = {f.name for f in dataclasses.fields(Faults)}
@@ -29,11 +30,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "permanent, repeatable). Example: --fault both:loss=0.1 --fault up:outage=5,2")
     p.add_argument("--ground", required=True, metavar="HOST:PORT",
                    help="where the ground tool listens (udpin), e.g. 127.0.0.1:14540")
-    p.add_argument("--vehicle-port", type=int, default=0,
+    p.add_argument("--vehicle-port", type=number(0, 65535, integer=True), default=0,
                    help="port the vehicle sends to (default: a free one, printed)")
     p.add_argument("--fault", action="append", default=[], metavar="DIR:KEY=VALUE")
-    p.add_argument("--seed", type=int, default=0, help="seed of the fault draws")
-    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the fault draws")
+    p.add_argument("--duration", type=number(0.001, 1e7, "s"),
+                   help="stop after this many seconds")
     p.add_argument("--stats-json", metavar="FILE",
                    help="write the counters here every second and at exit")
     p.set_defaults(run=run)
@@ -76,6 +78,8 @@ def _address(text: str) -> tuple[str, int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.stats_json:
+        check_output(args.stats_json, "--stats-json")
     up, down = parse_faults(args.fault)
     ground = _address(args.ground)
     if not 0 <= args.vehicle_port < 65536:

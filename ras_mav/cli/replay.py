@@ -7,8 +7,9 @@ import sys
 from pathlib import Path
 
 from ras_mav.analyze import replay as R
-from ras_mav.cli._common import print_json
+from ras_mav.cli._common import number, print_json
 from ras_mav.errors import UsageError
+from ras_mav.fileio import check_output
 from ras_mav.link.transport import open_link
 from ras_mav.record import open_flight
 
@@ -27,7 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        help="pymavlink URL of the endpoint (udpin:HOST:PORT, udpout:..., tcp:...)")
     where.add_argument("--sitl", action="store_true",
                        help="a fresh SITL with the recorded start, disturbances and seed")
-    p.add_argument("--speed", type=float, default=None,
+    p.add_argument("--speed", type=number(0.01, 100), default=None,
                    help="playback rate against the recording (2 = twice as fast; with --sitl "
                    "the SITL's speed factor scales too). Default 1; with --sitl, slowed so "
                    f"the SITL runs at most {R.SITL_SPEED_MAX:g}x, where host jitter stays "
@@ -36,15 +37,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="the new flight log (default: FLIGHT.replay.mcap beside FLIGHT)")
     p.add_argument("--check", action="store_true",
                    help="report the largest deviation between the two flown tracks")
-    p.add_argument("--tolerance", type=float, default=R.REPLAY_TOL_M, metavar="M",
+    p.add_argument("--tolerance", type=number(1e-6, 1000, "m"), default=R.REPLAY_TOL_M,
+                   metavar="M",
                    help=f"--check tolerance, m (default {R.REPLAY_TOL_M:g})")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    src = open_flight(args.log)
     out = Path(args.out) if args.out else Path(args.log).with_suffix(".replay.mcap")
+    check_output(out, "--log")
+    src = open_flight(args.log)
     if out.resolve() == Path(args.log).resolve():
         raise UsageError("--log", "a new file, not the log being replayed", str(out))
     if args.to:

@@ -12,6 +12,7 @@ import stat
 import time
 from pathlib import Path
 
+from ras_mav import fileio
 from ras_mav.errors import UsageError
 
 EPOCH_2015_S = 1420070400  # MAVLink signing timestamps count 10 µs since 2015-01-01 UTC
@@ -19,11 +20,9 @@ EPOCH_2015_S = 1420070400  # MAVLink signing timestamps count 10 µs since 2015-
 
 def load_key_file(path: str | Path, option: str = "--signing-key-file") -> bytes:
     path = Path(path)
-    try:
-        mode = path.stat().st_mode
-        data = path.read_bytes()
-    except OSError as exc:
-        raise UsageError(option, "a readable key file", f"{path}: {exc.strerror}") from None
+    data = fileio.read_bytes(path, "key", lambda want, found: UsageError(option, want,
+                                                                         f"{path}: {found}"))
+    mode = path.stat().st_mode
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise UsageError(option, "a key file only its owner can read (chmod 600)",
                          f"{path} with mode {stat.filemode(mode)}")

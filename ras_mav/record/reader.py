@@ -10,6 +10,7 @@ LogFormatError with one line.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import gc
 import io
 import json
@@ -33,11 +34,13 @@ from mcap.records import (
 )
 from mcap.stream_reader import breakup_chunk
 
+from ras_mav import fileio
 from ras_mav.errors import LogFormatError
 from ras_mav.plan import Plan
 from ras_mav.record import schemas as S
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
+CHUNK_CAP_BYTES = 64 << 20  # a chunk may inflate to this much at most (ours are 512 KiB)
 
 
 class LoggedMessage(NamedTuple):
@@ -153,19 +156,20 @@ def open_flight(path: str | Path) -> FlightLog:
 
 
 def _open_flight(path: Path) -> FlightLog:
-    try:
-        blob = path.read_bytes()
-    except FileNotFoundError:
-        raise LogFormatError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise LogFormatError(f"{path}: unreadable ({exc.strerror})") from None
+    blob = fileio.read_bytes(path, "log", lambda want, found: LogFormatError(
+        f"{path}: expected {want}, found {found}"))
     if not blob:
         raise LogFormatError(f"{path}: empty file, not an MCAP flight log")
     if not blob.startswith(MAGIC):
         raise LogFormatError(f"{path}: not an MCAP file (bad magic)")
     scan = _Scan(path)
     scan.walk(blob)
-    return scan.result()
+    try:
+        return scan.result()
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        what = f"field {exc}" if isinstance(exc, KeyError) else type(exc).__name__
+        raise LogFormatError(f"{path}: not a ras-mav flight log: a message lacks or has a "
+                             f"wrong {what}") from None
 
 
 class _Scan:
@@ -222,8 +226,9 @@ class _Scan:
             chunk = Chunk.read(stream)
             if len(chunk.data) != len(body) - (8 * 4 + 4 + 4 + len(chunk.compression)):
                 raise ValueError("chunk length")
+            plain = dataclasses.replace(chunk, compression="", data=self.inflate(chunk))
             try:
-                inner = breakup_chunk(chunk, validate_crc=True)
+                inner = breakup_chunk(plain, validate_crc=True)
             except Exception:
                 raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {self.chunks + 1} "
                                      "fails its CRC or does not decompress") from None
@@ -249,6 +254,25 @@ class _Scan:
             Footer.read(stream)
         elif opcode not in set(Opcode) and opcode < 0x80:
             raise ValueError(f"unknown opcode 0x{opcode:02x}")
+
+    def inflate(self, chunk: Chunk) -> bytes:
+        """The chunk's records, decompressed into at most its own `uncompressed_size` bytes,
+        which must be under CHUNK_CAP_BYTES: a small chunk that claims or inflates to more
+        is refused before (or while) decompressing, never allocated."""
+        size, n = chunk.uncompressed_size, self.chunks + 1
+        if size > CHUNK_CAP_BYTES:
+            raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {n} claims {size} "
+                                 f"bytes uncompressed, over the cap of {CHUNK_CAP_BYTES}")
+        try:
+            data = _decompress(chunk.compression, chunk.data, size + 1)
+        except LogFormatError:
+            raise
+        except Exception:
+            data = None
+        if data is None or len(data) != size:
+            raise LogFormatError(f"{self.path}: damaged MCAP file: chunk {n} does not "
+                                 f"decompress to its stated {size} bytes")
+        return data
 
     def message(self, m: Message) -> None:
         ch = self.channels.get(m.channel_id)
@@ -292,6 +316,31 @@ class _Scan:
             truncated_after_ns=None if self.footer else self.last_ns,
             chunks=self.chunks,
         )
+
+
+def _decompress(compression: str, data: bytes, max_bytes: int) -> bytes | None:
+    """At most max_bytes of decompressed output (None: an unknown compression)."""
+    if compression == "":
+        return data[:max_bytes]
+    if compression == "zstd":
+        import zstandard
+
+        declared = zstandard.frame_content_size(data)
+        if declared >= max_bytes:
+            return None
+        out = bytearray()
+        with zstandard.ZstdDecompressor().stream_reader(data) as reader:
+            while len(out) < max_bytes:
+                piece = reader.read(max_bytes - len(out))
+                if not piece:
+                    break
+                out += piece
+        return bytes(out)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=max_bytes)
+    return None
 
 
 def _merged(msgs: dict[str, list[LoggedMessage]], *topics: str) -> list[dict[str, Any]]:
