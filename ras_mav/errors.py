@@ -57,4 +57,4 @@ def _plain(value: object) -> object:
 
 def _show(value: object) -> str:
     text = repr(_plain(value))
-    return text if len(text) <= 80 else text[:77] + "..."
+    return text if len(text) <= 240 else text[:237] + "..."

@@ -80,9 +80,9 @@ class Plan:
         if not TAU_RANGE_S[0] <= tau <= TAU_RANGE_S[1]:
             raise PlanFormatError(source, "tau", f"a number in [{TAU_RANGE_S[0]:g}, "
                                   f"{TAU_RANGE_S[1]:g}] s", tau)
-        for key in ("inputs", "states"):
+        for key, most in (("inputs", MAX_STEPS), ("states", MAX_STEPS + 1)):
             value = data.get(key)
-            if isinstance(value, list) and len(value) > MAX_STEPS + 1:
+            if isinstance(value, list) and len(value) > most:
                 raise PlanFormatError(source, key, f"at most {MAX_STEPS} steps",
                                       f"{len(value)} rows")
         x0 = _array(data, "x0", (4,), source)
