@@ -13,6 +13,7 @@ import stat
 import sys
 import threading
 from pathlib import Path
+from typing import NoReturn
 
 from .config import SitlConfig
 from .disturbances import DisturbanceConfig
@@ -82,7 +83,7 @@ def _ranged(lo: float, hi: float, integer: bool = False):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (not the whole usage text)
+    def error(self, message: str) -> NoReturn:  # one line, exit 2, not the whole usage
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 

@@ -75,10 +75,10 @@ def run(args: argparse.Namespace) -> int:
         n = export.write_tlog(log, args.tlog)
         print(f"analyze: {args.tlog}: {n} frames", file=sys.stderr)
     if args.json:
-        out = rep.to_dict()
+        data = rep.to_dict()
         if comparison is not None:
-            out["baseline"] = {"log": args.baseline, "metrics": comparison}
-        print_json(out)
+            data["baseline"] = {"log": args.baseline, "metrics": comparison}
+        print_json(data)
     else:
         sys.stdout.write(report.markdown(rep, comparison))
     return 0 if rep.ok else 1

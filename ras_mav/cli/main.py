@@ -13,6 +13,7 @@ import importlib
 import os
 import sys
 import traceback
+from typing import NoReturn
 
 from ras_mav import __version__, fileio
 from ras_mav.cli._common import number
@@ -22,7 +23,7 @@ SUBCOMMANDS = ("plan", "verify", "compile", "sitl", "fly", "analyze", "replay", 
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse's usage errors: one line, exit 2
+    def error(self, message: str) -> NoReturn:  # argparse's usage errors: one line, exit 2
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 

@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     if args.contingency:
         values["contingency"] = True
     base = mission.planner.params_for(name)
-    if dataclasses.is_dataclass(base):
+    if dataclasses.is_dataclass(base) and not isinstance(base, type):
         values = {**dataclasses.asdict(base), **values}
     try:
         params = make_planner_params(name, values, "command line", "--param")
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
     verdict = verify(problem, result.plan) if result.plan is not None else None
     files: list[Path] = []
-    if result.plan is not None:
+    if result.plan is not None and verdict is not None:
         result.plan.stats["verified"] = bool(verdict.ok)
         files.append(result.plan.write(out / "plan.json"))
     if not args.no_figures:
