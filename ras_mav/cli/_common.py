@@ -34,6 +34,15 @@ def number(lo: float, hi: float, unit: str = "",
     return parse
 
 
+def in_range(option: str, value: float | None, lo: float, hi: float,
+             unit: str = "") -> float | None:
+    """The same check as `number`, after parsing (for options whose parser is not ours)."""
+    if value is not None and not (math.isfinite(value) and lo <= value <= hi):
+        raise UsageError(option, f"a number in [{lo:g}, {hi:g}]{' ' + unit if unit else ''}",
+                         value)
+    return value
+
+
 SEED = number(0, 2**63 - 1, integer=True)
 TIME_LIMIT_S = number(1e-3, 86400, "s")
 

@@ -5,8 +5,9 @@ with its speed factor and disturbances, and always stops it; `--connect URL` fli
 endpoint and refuses to without an explicit [frame] in the mission.
 
 The log is recorded into a temporary file beside `--log` and renamed over it when the
-vehicle first answers: a bad URL or a silent endpoint never touches the previous log, while
-a ground killed mid-flight still leaves its truncated log at the `--log` path.
+vehicle first answers: a bad URL or a silent endpoint never touches a previous log (a
+silent endpoint's record is kept only where no log was before), while a ground killed
+mid-flight still leaves its truncated log at the `--log` path.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ras_mav import fileio
-from ras_mav.cli._common import number, print_json
+from ras_mav.cli._common import in_range, print_json
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
@@ -47,13 +48,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--connect", metavar="URL",
                        help="pymavlink URL: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
                        "serial device")
-    p.add_argument("--speed", type=number(0.01, 100), help="SITL speed factor, 0.01-100 "
+    p.add_argument("--speed", type=float, help="SITL speed factor, 0.01-100 "
                    "(default: the mission's)")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4",
                    help="SITL persona (with --sitl)")
     p.add_argument("--log", default="out/flight.mcap", help="flight log (default out/flight.mcap)")
     p.add_argument("--hold", action="store_true", help="hold in the target instead of landing")
-    p.add_argument("--timeout", type=number(0.01, 3600, "s"), default=5.0,
+    p.add_argument("--timeout", type=float, default=5.0,
                    help="heartbeat wait, s (default 5)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--signing-key-file", metavar="FILE",
@@ -66,6 +67,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    in_range("--speed", args.speed, 0.01, 100)
+    in_range("--timeout", args.timeout, 0.01, 3600, "s")
     log = fileio.check_output(args.log, "--log")
     attachments = [(Path(name), fileio.read_bytes(name, "attachment", _attach_error(name)))
                    for name in args.attach]
@@ -140,8 +143,10 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
             print(line, flush=True)
 
     tmp = fileio.new_temp(log, "--log")
+    existed = log.exists()
     rec = Recorder(tmp).start()
     promoted: list[bool] = []
+    opened = False
 
     def tap(frame: Any) -> None:
         rec.frame(frame)
@@ -151,6 +156,7 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
 
     try:
         link = open_link(url, tap=tap, signing_key=key)
+        opened = True
         rec.metadata("signing", {"enabled": str(key is not None).lower(),
                                  "key_id": link.signing_key_id or ""})
         if sitl_meta is not None:
@@ -169,7 +175,9 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
         for path, data in attachments:
             _attach(rec, path, data)
         rec.close()
-        if not promoted:  # nothing answered: leave the previous log as it was
+        if not promoted and opened and not existed:  # a silent endpoint: keep its record
+            fileio.promote(tmp, log, "--log")
+        elif not promoted:  # a bad URL, or nothing answered: the previous log stays as it was
             tmp.unlink(missing_ok=True)
 
 
