@@ -30,7 +30,7 @@ MiB = 1 << 20
 # Default size limits per kind of input, bytes. A 10-minute flight log is about 60 MB.
 LIMITS_BYTES: dict[str, int] = {
     "mission": 1 * MiB,
-    "plan": 64 * MiB,
+    "plan": 16 * MiB,  # a 100,000-step plan (the most a plan may hold) is about 12 MB
     "log": 1024 * MiB,
     "attachment": 16 * MiB,
     "key": 4096,
@@ -78,7 +78,7 @@ def read_bytes(path: str | Path, kind: str, error: ErrorFactory) -> bytes:
         raise error(f"a regular {kind} file", describe_mode(st.st_mode))
     if st.st_size > limit:
         raise error(f"a {kind} file of at most {_size(limit)} (raise with --max-input-mb)",
-                    f"{_size(st.st_size)}")
+                    f"{st.st_size:,} bytes")
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
@@ -188,7 +188,7 @@ def _first_big_int(data: Any) -> int | None:
 
 
 def _size(n: int) -> str:
-    return f"{n / MiB:.1f} MiB" if n >= MiB else f"{n} bytes"
+    return f"{n / MiB:g} MiB ({n:,} bytes)" if n >= MiB else f"{n:,} bytes"
 
 
 # --- writing ---------------------------------------------------------------------------

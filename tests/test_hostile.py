@@ -267,3 +267,18 @@ def test_an_unexpected_error_is_one_line_and_a_hint(monkeypatch, capsys, tmp_pat
         in err and "--debug" in err and "report" in err
     assert main([*args, "--debug"]) == 1
     assert "Traceback" in capsys.readouterr().err
+
+
+def test_planning_time_limit_is_held(tmp_path, cli):
+    """200 boxes (the cap): the planner's stages are long, the limit still ends it."""
+    boxes = "".join(f"[[unsafe]]\nx = [{0.6 + (i % 20) * 0.2}, {0.65 + (i % 20) * 0.2}]\n"
+                    f"y = [{1.0 + (i // 20) * 0.3}, {1.05 + (i // 20) * 0.3}]\n"
+                    for i in range(200))
+    mission = tmp_path / "boxes.toml"
+    mission.write_text(hostile.PAPER + boxes)
+    import time
+
+    t0 = time.monotonic()
+    r = cli("plan", str(mission), "--time-limit", "0.5", "--out", str(tmp_path / "o"))
+    assert r.returncode == 1 and "time limit of 0.5 s" in one_line(r), r.stderr
+    assert time.monotonic() - t0 < 10 and not (tmp_path / "o").exists()

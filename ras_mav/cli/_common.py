@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import signal
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 
-from ras_mav.errors import UsageError
+from ras_mav.errors import TimeLimitError, UsageError
 
 
 def number(lo: float, hi: float, unit: str = "",
@@ -45,6 +48,27 @@ def in_range(option: str, value: float | None, lo: float, hi: float,
 
 SEED = number(0, 2**63 - 1, integer=True)
 TIME_LIMIT_S = number(1e-3, 86400, "s")
+
+
+@contextlib.contextmanager
+def hard_deadline(limit_s: float | None, what: str, hint: str) -> Iterator[None]:
+    """A backstop behind a planner's own time checks (made between its stages): past
+    limit_s plus a grace of 10 % (at least 1 s), TimeLimitError (exit 1). Main thread only."""
+    if limit_s is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    grace_s = limit_s + max(1.0, 0.1 * limit_s)
+
+    def expire(*_: object) -> None:
+        raise TimeLimitError(f"{what} stopped: past its time limit of {limit_s:g} s ({hint})")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, grace_s)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def parse_floats(option: str, text: str, count: int, what: str) -> np.ndarray:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ras_mav import fileio
-from ras_mav.cli._common import in_range, print_json
+from ras_mav.cli._common import hard_deadline, in_range, print_json
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
@@ -113,7 +113,9 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
                              f"{fv.name} fails ({fv.detail})" if fv else "a failing plan")
         return mission, plan
     mission = load_mission(src)
-    result = solve_mission(mission)
+    with hard_deadline(mission.planner.time_limit_s, "planning",
+                       "raise it with [planner] time_limit_s"):
+        result = solve_mission(mission)
     if result.plan is None:
         raise UsageError(src, "a mission its planner can solve",
                          f"{result.status.value}: {result.message}")

@@ -6,7 +6,15 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from ras_mav.cli._common import SEED, TIME_LIMIT_S, number, parse_floats, parse_param, print_json
+from ras_mav.cli._common import (
+    SEED,
+    TIME_LIMIT_S,
+    hard_deadline,
+    number,
+    parse_floats,
+    parse_param,
+    print_json,
+)
 from ras_mav.errors import MissionError, UsageError
 from ras_mav.fileio import check_output, check_output_dir
 from ras_mav.mission import load_mission, make_planner_params
@@ -71,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
         if reason:
             raise UsageError("--start", "a start in the domain and outside every box", reason)
 
-    result = solve_mission(mission, planner=name, params=params, seed=args.seed, x0=x0)
+    with hard_deadline(mission.planner.time_limit_s, "planning",
+                       "raise it with --time-limit or [planner] time_limit_s"):
+        result = solve_mission(mission, planner=name, params=params, seed=args.seed, x0=x0)
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
     verdict = verify(problem, result.plan) if result.plan is not None else None
     files: list[Path] = []

@@ -64,7 +64,7 @@ def plans(out: Path) -> dict[str, tuple[Path, str]]:
     out.mkdir(parents=True, exist_ok=True)
     texts = {
         "steps-100001": (json.dumps(plan_dict(100_001)), "inputs"),
-        "oversize": (json.dumps(plan_dict()), "(file)"),  # made sparse past 64 MiB below
+        "oversize": (json.dumps(plan_dict()), "(file)"),  # made sparse past 16 MiB below
         "deep-100000": ("[" * 100_000 + "]" * 100_000, "(content)"),
         "deep-100": (json.dumps({**plan_dict(), "stats": json.loads("[" * 100 + "]" * 100)}),
                      "(content)"),
@@ -79,7 +79,7 @@ def plans(out: Path) -> dict[str, tuple[Path, str]]:
         paths[name] = (out / f"{name}.json", key)
         paths[name][0].write_text(text)
     with open(paths["oversize"][0], "r+b") as fh:
-        fh.truncate((64 << 20) + 1)
+        fh.truncate((16 << 20) + 1)
     return paths
 
 
