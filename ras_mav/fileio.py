@@ -27,11 +27,11 @@ from typing import Any
 from ras_mav.errors import RasMavError, UsageError
 
 MiB = 1 << 20
-# Default size limits per kind of input, bytes. A 10-minute flight log is about 60 MB.
+# Default size limits per kind of input, bytes (README: the memory each command takes).
 LIMITS_BYTES: dict[str, int] = {
     "mission": 1 * MiB,
     "plan": 16 * MiB,  # a 100,000-step plan (the most a plan may hold) is about 12 MB
-    "log": 1024 * MiB,
+    "log": 64 * MiB,  # about 90 minutes of flight (7 MB per 10 min)
     "attachment": 16 * MiB,
     "key": 4096,
 }

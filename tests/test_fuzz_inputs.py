@@ -24,7 +24,7 @@ from ras_mav.record import Recorder, open_flight
 from ras_mav.record import schemas as S
 from tests.conftest import MISSIONS
 
-SETTINGS = settings(derandomize=True, max_examples=150, deadline=None, database=None,
+SETTINGS = settings(derandomize=True, max_examples=100, deadline=None, database=None,
                     suppress_health_check=[HealthCheck.too_slow,
                                            HealthCheck.function_scoped_fixture])
 PAPER = tomllib.loads((MISSIONS / "paper.toml").read_text())

@@ -2,7 +2,7 @@
 
 Each case runs `ras-mav ...` in a fresh child process and reports its own
 getrusage(RUSAGE_SELF).ru_maxrss, the wall time and the exit status. The inputs are made
-here: a 100,000-step plan (the most a plan file may hold), a 1,000,000-setpoint compile
+here: a 100,000-step plan (the most a plan file may hold), a 200,000-setpoint compile
 (the cap), a plan file at the 16 MiB limit made of one long list (the worst shape for the
 JSON parser), a mission at 1 MiB, 200 boxes (the cap), a zstd chunk that inflates to 1 GiB,
 and real flight logs of 1 and 10 minutes (SITL at --speed) for analyze's cost per MB.
@@ -42,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=20.0, help="SITL speed for the logs")
     ap.add_argument("--skip-logs", action="store_true", help="no flight logs (fast)")
+    ap.add_argument("--durations", default="60,600,3600", help="flight log seconds")
+    ap.add_argument("--only", default="", help="comma list: run only cases whose name "
+                    "contains one of these")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="ras-mav-mem-"))
     paper = str(ROOT / "missions" / "paper.toml")
@@ -68,8 +71,8 @@ def main(argv: list[str] | None = None) -> int:
          ["verify", str(work / "long.json"), "--mission", paper]),
         ("verify, plan file at 16 MiB, one long list", ["verify", str(work / "worst.json"),
                                                         "--mission", paper]),
-        ("compile, 1,000,000 setpoints (the cap)",
-         ["compile", str(work / "long.json"), "--mission", paper, "--rate", "100",
+        ("compile, 200,000 setpoints (the cap)",
+         ["compile", str(work / "long.json"), "--mission", paper, "--rate", "20",
           "--out", str(work / "s.json")]),
         ("analyze, zstd chunk inflating to 1 GiB", ["analyze", str(logs["zstd-bomb-1GiB"])]),
     ]
@@ -80,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
 
         m = load_mission(paper)
         p = axis_plan(m, [(4.5, 0.5), (4.5, 4.5)])
-        for dur in (60, 600):
+        for dur in (int(x) for x in args.durations.split(",")):
             path = work / f"flight-{dur}s.mcap"
             record_flight(m, p, path, SitlOptions.for_mission(m, args.speed, airborne=True),
                           stay_s=max(1.0, dur - p.duration_s))
@@ -90,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     print("| command and input | peak RSS (MB) | wall (s) | exit |")
     print("|---|---|---|---|")
     for name, argv_ in cases:
+        if args.only and not any(w in name for w in args.only.split(",")):
+            continue
         rss, rc, wall = measure(*argv_)
         print(f"| {name} | {rss} | {wall:.1f} | {rc} |", flush=True)
     return 0

@@ -35,7 +35,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-MAX_SETPOINTS = 1_000_000  # about 80 MB of arrays; 5.5 hours at 50 Hz
+MAX_SETPOINTS = 200_000  # 66 min at 50 Hz; its JSON output peaks near 500 MB (README)
 
 
 def run(args: argparse.Namespace) -> int:
