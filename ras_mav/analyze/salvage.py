@@ -17,6 +17,7 @@ from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from ras_mav import fileio
 from ras_mav.analyze.export import write_atomic
 from ras_mav.errors import LogFormatError
 from ras_mav.record import open_flight
@@ -41,7 +42,8 @@ def salvage(src: str | Path, out: str | Path) -> SalvageResult:
     log = open_flight(src)  # raises LogFormatError for bit flips, not-MCAP, empty
     if src.resolve() == out.resolve():
         raise LogFormatError(f"{out}: the salvaged copy must not overwrite the source")
-    blob = src.read_bytes()
+    blob = fileio.read_bytes(src, "log", lambda want, found: LogFormatError(
+        f"{src}: expected {want}, found {found}"))
     buf = io.BytesIO()
     writer: Writer | None = None
     schema_map: dict[int, int] = {0: 0}
