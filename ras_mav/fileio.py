@@ -31,7 +31,7 @@ MiB = 1 << 20
 LIMITS_BYTES: dict[str, int] = {
     "mission": 1 * MiB,
     "plan": 16 * MiB,  # a 100,000-step plan (the most a plan may hold) is about 12 MB
-    "log": 64 * MiB,  # about 90 minutes of flight (7 MB per 10 min)
+    "log": 32 * MiB,  # about an hour of flight (28.9 MB measured); analyze: 59 MB per MB
     "attachment": 16 * MiB,
     "key": 4096,
 }

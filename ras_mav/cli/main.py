@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="print the traceback of an internal error")
         p.add_argument("--max-input-mb", type=number(0.001, 1e6, "MB"), default=None,
                        metavar="MB", help="size limit of every input file (defaults: mission "
-                       "1, plan 16, log 64 MB)")
+                       "1, plan 16, log 32 MB)")
     return parser
 
 
