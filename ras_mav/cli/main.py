@@ -55,7 +55,10 @@ def main(argv: list[str] | None = None) -> int:
         from sim.cli import main as sitl_main
 
         return sitl_main(argv[1:])
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, 2), --help or --version (0)
+        return exc.code if isinstance(exc.code, int) else 2
     fileio.set_input_limit_mb(getattr(args, "max_input_mb", None))
     try:
         return int(args.run(args))
