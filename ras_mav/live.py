@@ -84,7 +84,7 @@ def _resend_listener(fox: Any, view: LiveView) -> Any:
     """A foxglove.ServerListener that re-sends the one-off messages to a new subscriber
     (its other callbacks keep the SDK's defaults)."""
 
-    class Resend(fox.ServerListener):  # type: ignore[misc, name-defined]
+    class Resend(fox.ServerListener):
         def on_subscribe(self, client: Any, channel: Any) -> None:
             view.resend(channel.topic)
 

@@ -2,14 +2,73 @@
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import json
 import math
+import signal
 import sys
+import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 
-from ras_mav.errors import UsageError
+from ras_mav.errors import TimeLimitError, UsageError
+
+
+def number(lo: float, hi: float, unit: str = "",
+           integer: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number (or whole number) in [lo, hi], the range in the
+    message. nan, inf and anything outside are refused in one line (exit 2)."""
+    kind = "a whole number" if integer else "a number"
+    span = f"[{int(lo)}, {int(hi)}]" if integer else f"[{lo:g}, {hi:g}]"
+    want = f"{kind} in {span}{' ' + unit if unit else ''}"
+
+    def parse(text: str) -> float:
+        try:
+            value: float = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {want}, found {text!r}") from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise argparse.ArgumentTypeError(f"expected {want}, found {text!r}")
+        return value
+
+    return parse
+
+
+def in_range(option: str, value: float | None, lo: float, hi: float,
+             unit: str = "") -> float | None:
+    """The same check as `number`, after parsing (for options whose parser is not ours)."""
+    if value is not None and not (math.isfinite(value) and lo <= value <= hi):
+        raise UsageError(option, f"a number in [{lo:g}, {hi:g}]{' ' + unit if unit else ''}",
+                         value)
+    return value
+
+
+SEED = number(0, 2**63 - 1, integer=True)
+TIME_LIMIT_S = number(1e-3, 86400, "s")
+
+
+@contextlib.contextmanager
+def hard_deadline(limit_s: float | None, what: str, hint: str) -> Iterator[None]:
+    """A backstop behind a planner's own time checks (made between its stages): past
+    limit_s plus a grace of 10 % (at least 1 s), TimeLimitError (exit 1). Main thread only."""
+    if limit_s is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    grace_s = limit_s + max(1.0, 0.1 * limit_s)
+
+    def expire(*_: object) -> None:
+        raise TimeLimitError(f"{what} stopped: past its time limit of {limit_s:g} s ({hint})")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, grace_s)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def parse_floats(option: str, text: str, count: int, what: str) -> np.ndarray:

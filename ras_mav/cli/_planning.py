@@ -7,7 +7,7 @@ import argparse
 import dataclasses
 from typing import Any
 
-from ras_mav.cli._common import parse_floats, parse_param
+from ras_mav.cli._common import SEED, number, parse_floats, parse_param
 from ras_mav.errors import MissionError, UsageError
 from ras_mav.mission import Mission, make_planner_params
 from ras_mav.planning import registry
@@ -16,11 +16,12 @@ from ras_mav.planning.base import start_problem
 
 def add_planning_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planner", help=f"planner name: {', '.join(registry.names())}")
-    p.add_argument("--seed", type=int, help="random seed (default: the mission's)")
+    p.add_argument("--seed", type=SEED, help="random seed (default: the mission's)")
     p.add_argument("--start", metavar="X,VX,Y,VY", help="start state, overrides the mission's")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="planner parameter, repeatable (e.g. --param goal_bias=0.1)")
-    p.add_argument("--max-iterations", type=int, help="shorthand for --param max_iterations=N")
+    p.add_argument("--max-iterations", type=number(1, 1_000_000, integer=True),
+                   help="shorthand for --param max_iterations=N")
     p.add_argument("--contingency", action="store_true",
                    help="every plan state keeps a clear failsafe stop (1 s coast, then full "
                    "braking); shorthand for --param contingency=true")

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
-from ras_mav.cli._common import print_json
+from ras_mav.cli._common import TIME_LIMIT_S, hard_deadline, print_json
 from ras_mav.cli._planning import add_planning_options, planning_choice
+from ras_mav.fileio import check_output, check_output_dir
 from ras_mav.mission import load_mission
 from ras_mav.planning import solve_mission
 from ras_mav.planning.contingency import contingency_fraction
@@ -19,6 +21,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        "plan with the independent verifier, write plan.json and the figures.")
     p.add_argument("mission", help="mission file (TOML), e.g. missions/paper.toml")
     add_planning_options(p)
+    p.add_argument("--time-limit", type=TIME_LIMIT_S, metavar="S",
+                   help="stop planning (TIMEOUT) after S seconds (default: the mission's "
+                   "[planner] time_limit_s, else 60)")
     p.add_argument("--out", default="out/plan", help="output folder (default: out/plan)")
     p.add_argument("--no-figures", action="store_true", help="write plan.json only")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -26,17 +31,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = check_output_dir(args.out, "--out")
+    check_output(out / "plan.json", "--out")
     mission = load_mission(args.mission)
+    if args.time_limit is not None:
+        mission = dataclasses.replace(mission, planner=dataclasses.replace(
+            mission.planner, time_limit_s=args.time_limit))
     choice = planning_choice(args, mission)
     name, x0 = choice.name, choice.x0
-    result = solve_mission(mission, planner=name, params=choice.params, seed=args.seed,
-                           x0=x0)
+    with hard_deadline(mission.planner.time_limit_s, "planning",
+                       "raise it with --time-limit or [planner] time_limit_s"):
+        result = solve_mission(mission, planner=name, params=choice.params, seed=args.seed,
+                               x0=x0)
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
-    out = Path(args.out)
     verdict = verify(problem, result.plan) if result.plan is not None else None
     files: list[Path] = []
-    if result.plan is not None:
-        result.plan.stats["verified"] = verdict is not None and verdict.ok
+    if result.plan is not None and verdict is not None:
+        result.plan.stats["verified"] = bool(verdict.ok)
         files.append(result.plan.write(out / "plan.json"))
     if not args.no_figures:
         from ras_mav.plots import plan_figures

@@ -28,7 +28,7 @@ from typing import Any, Protocol
 
 from mcap.writer import CompressionType, Writer
 
-from ras_mav import __version__
+from ras_mav import __version__, fileio
 from ras_mav.record import schemas
 
 _STOP = object()
@@ -161,6 +161,12 @@ class Recorder:
     def metadata(self, name: str, data: dict[str, str]) -> None:
         self._put(("meta", name, {str(k): str(v) for k, v in data.items()}))
 
+    def rename(self, path: str | Path) -> None:
+        """Move the file being written to `path`, on the writer thread between two writes
+        (so the removed-file check follows it): `fly` writes to a temporary name and
+        renames it over the user's log once the vehicle has answered."""
+        self._put(("rename", Path(path)))
+
     def close(self, timeout_s: float = 10.0) -> None:
         """Drain the queue, write the summary and footer, close the file."""
         if self._closed or self._thread is None:
@@ -266,6 +272,10 @@ class Recorder:
         self._complete_ns = self._pending_max_ns
         self.last_complete_stream_t_s = self._pending_stream_t_s
 
+    def _rename(self, path: Path) -> None:
+        fileio.promote(self.path, path, "--log")  # refuses a target that is not a regular file
+        self.path = path
+
     def _check_file(self, fh: Any) -> None:
         """A removed or replaced file takes writes without error: compare inodes."""
         try:
@@ -305,12 +315,13 @@ class Recorder:
                       {"index": f.index, "t_mono_ns": f.t_mono_ns, "seq": f.seq, **fields},
                       f.t_mono_ns)
                 if f.name == "GLOBAL_POSITION_INT" and f.direction == "rx":
-                    write(schemas.VEHICLE_FIX, schemas.location_fix(fields, f.t_mono_ns
-                                                        + self.wall_minus_mono_ns), f.t_mono_ns)
+                    fix = schemas.location_fix(fields, f.t_mono_ns + self.wall_minus_mono_ns)
+                    write(schemas.VEHICLE_FIX, fix, f.t_mono_ns)
         elif kind == "log":
             _, text, level, name, t = item
-            write(schemas.LOG, {"timestamp": schemas.stamp(t + self.wall_minus_mono_ns), "level": level,
-                          "message": text, "name": name, "file": "", "line": 0}, t)
+            write(schemas.LOG, {"timestamp": schemas.stamp(t + self.wall_minus_mono_ns),
+                                "level": level, "message": text, "name": name, "file": "",
+                                "line": 0}, t)
         elif kind == "attach":
             _, name, data, media_type, t = item
             wall = t + self.wall_minus_mono_ns
@@ -318,3 +329,5 @@ class Recorder:
                 create_time=wall, log_time=wall, name=name, media_type=media_type, data=data))
         elif kind == "meta":
             self._guarded(lambda: writer.add_metadata(item[1], item[2]))
+        elif kind == "rename":
+            self._guarded(lambda: self._rename(item[1]))
