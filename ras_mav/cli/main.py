@@ -14,7 +14,8 @@ import sys
 from ras_mav import __version__
 from ras_mav.errors import RasMavError
 
-SUBCOMMANDS = ("plan", "verify", "compile", "sitl", "fly", "analyze", "replay", "relay")
+SUBCOMMANDS = ("plan", "verify", "compile", "sitl", "fly", "analyze", "replay", "relay",
+               "campaign")
 
 
 class _Parser(argparse.ArgumentParser):

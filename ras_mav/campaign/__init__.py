@@ -1,0 +1,13 @@
+"""Campaigns: many plans or flights from one spec, on the local pool or a Dask cluster.
+
+spec (TOML -> CampaignSpec) -> cases (stable ids) -> a backend (pool | dask) running
+execute.run_case per case -> results (Parquet dataset) -> report (HTML). Fly cases reach the
+flight stack only through flight.py.
+"""
+
+from ras_mav.campaign.cases import Case, expand
+from ras_mav.campaign.results import read_results
+from ras_mav.campaign.run import run_campaign
+from ras_mav.campaign.spec import CampaignSpec, load_spec
+
+__all__ = ["CampaignSpec", "Case", "expand", "load_spec", "read_results", "run_campaign"]

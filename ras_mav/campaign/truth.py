@@ -1,0 +1,59 @@
+"""Judge a flight by the SITL's own truth (its --truth-csv), never by telemetry.
+
+The truth is in local NED metres; it is mapped into field units through the mission's frame
+(so a frame with 2 m per unit or a rotated axis map is judged in the field the plan was made
+in), and distances are reported back in metres.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ras_mav.mission import Mission
+
+
+@dataclass(frozen=True)
+class TruthSummary:
+    rows: int
+    min_clearance_m: float  # smallest distance of the true position to any unsafe box
+    reached: bool  # some true state in Xt: position in the target box, |v| <= v_tol per axis
+    stayed: bool  # reached, and every later true position in the target box
+    settle_depth_m: float  # last true position's depth inside the target box (< 0: outside)
+
+
+def read_truth(path: Path) -> np.ndarray:
+    """(T, 6) [t_s, n, e, vn, ve, armed] from a truth CSV; a cut last line is skipped."""
+    out = []
+    with path.open(newline="") as fh:
+        for rec in csv.DictReader(fh):
+            try:
+                out.append([float(rec["t_s"]), float(rec["n"]), float(rec["e"]),
+                            float(rec["vn"]), float(rec["ve"]), float(rec["armed"])])
+            except (KeyError, TypeError, ValueError):
+                continue
+    return np.array(out, float).reshape(-1, 6)
+
+
+def judge_truth(path: Path, mission: Mission) -> TruthSummary:
+    truth = read_truth(path) if path.exists() else np.zeros((0, 6))
+    if len(truth) == 0:
+        return TruthSummary(0, math.nan, False, False, math.nan)
+    frame, problem = mission.frame, mission.problem
+    m = frame.m_per_unit
+    xy = frame.from_ned(truth[:, 1:3])
+    vxy = frame.vec_from_ned(truth[:, 3:5])
+    clear = min((float(np.min(b.distances(xy))) for b in problem.unsafe), default=math.inf)
+    tb, v_tol = problem.target.box, problem.target.v_tol
+    in_box = ((xy[:, 0] >= tb.x_lo) & (xy[:, 0] <= tb.x_hi)
+              & (xy[:, 1] >= tb.y_lo) & (xy[:, 1] <= tb.y_hi))
+    in_xt = in_box & (np.abs(vxy[:, 0]) <= v_tol) & (np.abs(vxy[:, 1]) <= v_tol)
+    reached = bool(in_xt.any())
+    stayed = reached and bool(in_box[int(np.argmax(in_xt)):].all())
+    x, y = xy[-1]
+    depth = min(x - tb.x_lo, tb.x_hi - x, y - tb.y_lo, tb.y_hi - y)
+    return TruthSummary(len(truth), clear * m, reached, stayed, float(depth) * m)
