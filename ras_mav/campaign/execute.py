@@ -66,6 +66,11 @@ def run_case(case: Case, out_dir: str | None = None) -> dict[str, Any]:
     return row
 
 
+def run_cases(cases: list[Case], out_dir: str | None = None) -> list[dict[str, Any]]:
+    """Several cases in one task (the Dask backend's unit of work)."""
+    return [run_case(c, out_dir) for c in cases]
+
+
 def _plan(case: Case, row: dict[str, Any]) -> Plan | None:
     """Plan and verify into `row`; the plan when it is solved and verified."""
     mission = mission_of(case)

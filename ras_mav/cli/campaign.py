@@ -56,12 +56,16 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--out", "a folder for the campaign's results", "nothing")
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers", "a number of processes >= 1", args.workers)
+    if args.scheduler is not None:
+        from ras_mav.campaign.dask_backend import probe
+
+        probe(args.scheduler)
     from ras_mav.campaign.run import run_campaign
     from ras_mav.campaign.spec import load_spec
 
+    out = Path(args.out).resolve()
+    backend = _backend(args, out)  # first: an unreachable scheduler is said at once
     spec = load_spec(args.spec)
-    out = Path(args.out)
-    backend = _backend(args, out)
     for note in spec.notes:
         print(f"campaign: note: {note}", file=sys.stderr)
     summary = run_campaign(spec, out, backend, resume=args.resume, keep_logs=args.keep_logs)
