@@ -97,7 +97,7 @@ class ResultStore:
     """Buffers rows and writes them as whole part files, every `batch_rows` rows or
     `batch_s` seconds, whichever comes first, and on close."""
 
-    def __init__(self, out_dir: str | Path, batch_rows: int = 500, batch_s: float = 5.0) -> None:
+    def __init__(self, out_dir: str | Path, batch_rows: int = 500, batch_s: float = 2.0) -> None:
         self.dir = Path(out_dir) / RESULTS
         self.dir.mkdir(parents=True, exist_ok=True)
         self.batch_rows, self.batch_s = batch_rows, batch_s

@@ -50,8 +50,12 @@ class Summary:
 
 def manifest(spec: CampaignSpec, cases: list[Case]) -> dict[str, Any]:
     ids = "\n".join(sorted(c.case_id for c in cases))
+    geometry = {m.name: {"field": list(m.problem.field.bounds),
+                         "unsafe": [list(b.bounds) for b in m.problem.unsafe],
+                         "target": list(m.problem.target.box.bounds)} for _, m in spec.missions}
     return {"format": FORMAT_TAG, "name": spec.name, "mode": spec.mode, "spec": str(spec.path),
-            "cases": len(cases), "cases_sha": hashlib.sha256(ids.encode()).hexdigest()}
+            "cases": len(cases), "cases_sha": hashlib.sha256(ids.encode()).hexdigest(),
+            "missions": geometry}
 
 
 def run_campaign(spec: CampaignSpec, out_dir: Path, backend: Backend, resume: bool = False,

@@ -1,0 +1,269 @@
+"""`ras-mav campaign` in plan mode on the local pool: a seeded grid on the paper's field,
+spec errors, results read back with pyarrow, worker deaths, --resume after a kill, Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+from conftest import MISSIONS, run_cli
+
+from ras_mav.campaign import expand, load_spec
+from ras_mav.cli.main import main
+
+# A mission whose target is walled off: rrt-paper searches until its time limit, so each
+# case lasts a known time (a worker can be killed in the middle of one).
+WALLED = """
+name = "walled"
+[[unsafe]]
+x = [3.5, 3.9]
+y = [3.5, 5.0]
+[[unsafe]]
+x = [3.9, 5.0]
+y = [3.5, 3.9]
+[start]
+x = 0.5
+y = 0.5
+[planner]
+name = "rrt-paper"
+time_limit_s = {limit}
+max_iterations = 400000
+"""
+
+
+def write_spec(tmp: Path, body: str, name: str = "spec.toml") -> Path:
+    path = tmp / name
+    path.write_text(body)
+    return path
+
+
+def grid_spec(tmp: Path, nx: int, ny: int, name: str = "grid") -> Path:
+    return write_spec(tmp, f"""
+[campaign]
+name = "{name}"
+missions = ["{(MISSIONS / 'paper.toml').as_posix()}"]
+planners = ["route-lp"]
+[campaign.starts]
+grid = [{nx}, {ny}]
+""", f"{name}.toml")
+
+
+def walled_spec(tmp: Path, starts: int, limit_s: float) -> Path:
+    (tmp / "walled.toml").write_text(WALLED.format(limit=limit_s))
+    xs = ", ".join(f"[{0.3 + 0.2 * i}, 0.0, 0.5, 0.0]" for i in range(starts))
+    return write_spec(tmp, f"""
+[campaign]
+name = "walled"
+missions = ["walled.toml"]
+[campaign.starts]
+list = [{xs}]
+""", "walled-spec.toml")
+
+
+def descendants(pid: int) -> dict[int, int]:
+    """{descendant pid: depth below pid}, from /proc."""
+    parent: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+                parent[int(d.name)] = int(fields[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    out: dict[int, int] = {}
+    frontier = {pid: 0}
+    while frontier:
+        nxt = {}
+        for p, depth in frontier.items():
+            for child, par in parent.items():
+                if par == p and child not in out:
+                    out[child] = depth + 1
+                    nxt[child] = depth + 1
+        frontier = nxt
+    return out
+
+
+def pool_workers(pid: int) -> set[int]:
+    """The pool's worker processes: children of its forkserver (grandchildren of pid)."""
+    return {p for p, depth in descendants(pid).items() if depth == 2}
+
+
+def start_campaign(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "ras_mav", "campaign", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def wait_for(cond, timeout_s: float, what: str):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        value = cond()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def parts(out: Path) -> list[Path]:
+    return sorted((out / "results.parquet").glob("part-*.parquet"))
+
+
+def test_plan_grid_on_the_paper_field(tmp_path):
+    """A 6x6 grid: one row per case with a stable id; starts inside boxes are invalid rows;
+    every other start is solved and verified; the report is self-contained."""
+    spec = grid_spec(tmp_path, 6, 6)
+    out = tmp_path / "out"
+    r = run_cli("campaign", str(spec), "--out", str(out), "--workers", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["ran"] == 36 and summary["failures"] == 0
+    table = pq.read_table(out / "results.parquet")
+    rows = table.to_pylist()
+    ids = [row["case_id"] for row in rows]
+    assert len(ids) == 36 == len(set(ids))
+    assert sorted(ids) == sorted(c.case_id for c in expand(load_spec(spec)))
+    mission = load_spec(spec).missions[0][1]
+    for row in rows:
+        inside = any(b.contains(row["start_x"], row["start_y"]) for b in mission.problem.unsafe)
+        assert row["status"] == ("invalid" if inside else "solved"), row
+        if inside:
+            assert "inside unsafe box" in row["message"] and not row["passed"]
+        else:
+            assert row["verified"] and row["passed"] and row["min_clearance"] > 0
+            assert 0 <= row["reach_time_s"] <= row["flight_duration_s"]
+            assert row["planning_time_s"] > 0 and row["margin_used"] >= 0
+        assert row["start_vx"] == row["start_vy"] == 0.0 and row["attempts"] == 1
+    assert {row["start_x"] for row in rows} == {(i + 0.5) * 5 / 6 for i in range(6)}
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 3 and "Worst cases" in html
+    assert 'src="http' not in html and "<script" not in html  # nothing fetched from outside
+    (out / "report.html").unlink()
+    r = run_cli("campaign", "--report", str(out))
+    assert r.returncode == 0 and (out / "report.html").exists()
+    again = run_cli("campaign", str(spec), "--out", str(out))
+    assert again.returncode == 2 and "--resume" in again.stderr
+
+
+@pytest.mark.parametrize(("body", "key", "expected"), [
+    ('[campaign]\nmissions = ["M"]\nbogus = 1\n[campaign.starts]\ngrid = [2, 2]\n',
+     "campaign.bogus", "unknown key 'bogus'"),
+    ('[campaign]\nmissions = ["no-such.toml"]\n[campaign.starts]\ngrid = [2, 2]\n',
+     "campaign.missions[0]", "an existing mission file"),
+    ('[campaign]\nmissions = ["M"]\n[campaign.starts]\ngrid = [0, 3]\n',
+     "campaign.starts.grid", "whole numbers > 0"),
+    ('[campaign]\nmissions = ["M"]\nmode = "fly"\n[campaign.starts]\ngrid = [2, 2]\n'
+     '[[campaign.air]]\nname = "a"\nwindy = 1\n', "campaign.air[0].windy", "unknown key"),
+    ('[campaign]\nmissions = ["M"]\n[campaign.starts]\ngrid = [2, 2]\nrandom = 5\n',
+     "campaign.starts", "exactly one of grid, random, list"),
+    ('[campaign]\nmissions = ["M"]\nplanners = ["nope"]\n[campaign.starts]\ngrid = [2, 2]\n',
+     "campaign.planners[0]", "a planner among"),
+    ('[campaign]\nmissions = ["M"]\n[campaign.starts]\ngrid = [2, 2]\n[[campaign.faults]]\n'
+     'name = "f"\nrelay = ["both:lost=0.2"]\n', "campaign.faults[0].relay", "--fault"),
+    ('[campaign]\n[campaign.starts]\ngrid = [2, 2]\n', "campaign.missions", "nothing"),
+])
+def test_spec_errors_are_one_line_exit_2(tmp_path, capsys, body, key, expected):
+    spec = write_spec(tmp_path, body.replace('"M"', f'"{(MISSIONS / "paper.toml").as_posix()}"'))
+    out = tmp_path / "out"
+    assert main(["campaign", str(spec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert str(spec) in err and f": {key}: " in err and expected in err, err
+    assert not out.exists()  # nothing half-written
+
+
+def test_a_case_that_kills_two_workers_is_worker_died(tmp_path):
+    """SIGKILL the worker running the only case, then the fresh worker it was retried on."""
+    spec = walled_spec(tmp_path, 1, limit_s=30.0)
+    out = tmp_path / "out"
+    proc = start_campaign(str(spec), "--out", str(out), "--workers", "1", "--json")
+    try:
+        killed: set[int] = set()
+        for _ in range(2):
+            pid = wait_for(lambda: next(iter(pool_workers(proc.pid) - killed), None), 30,
+                           "a fresh worker")
+            time.sleep(0.5)  # mid-case: the case takes 30 s
+            os.kill(pid, signal.SIGKILL)
+            killed.add(pid)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1, stderr
+    (row,) = pq.read_table(out / "results.parquet").to_pylist()
+    assert row["status"] == "worker_died" and row["attempts"] == 2
+    assert "killed 2 worker processes (last by signal 9)" in row["message"]
+    assert json.loads(stdout)["statuses"] == {"worker_died": 1}
+
+
+def test_a_killed_worker_s_case_is_retried_once_no_case_lost(tmp_path):
+    spec = walled_spec(tmp_path, 4, limit_s=1.5)
+    out = tmp_path / "out"
+    proc = start_campaign(str(spec), "--out", str(out), "--workers", "2")
+    try:
+        workers = wait_for(lambda: pool_workers(proc.pid) if len(pool_workers(proc.pid)) == 2
+                           else None, 30, "two workers")
+        time.sleep(0.7)
+        os.kill(min(workers), signal.SIGKILL)
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert sorted(r["case_id"] for r in rows) == sorted(c.case_id
+                                                        for c in expand(load_spec(spec)))
+    assert [r["status"] for r in rows] == ["timeout"] * 4
+    assert sorted(r["attempts"] for r in rows) == [1, 1, 1, 2]
+
+
+def test_resume_after_a_kill_runs_exactly_the_missing_cases(tmp_path):
+    spec = grid_spec(tmp_path, 18, 18, "resume")
+    out = tmp_path / "out"
+    proc = start_campaign(str(spec), "--out", str(out), "--workers", "2")
+    try:
+        wait_for(lambda: parts(out), 60, "a first part file")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=30)
+    wait_for(lambda: not pool_workers(proc.pid), 10, "the workers to go")
+    before = pq.read_table(out / "results.parquet").to_pylist()
+    first = {p.name for p in parts(out)}
+    assert 0 < len(before) < 324
+    r = run_cli("campaign", str(spec), "--out", str(out), "--resume", "--json")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["ran"] == 324 - len(before) and summary["skipped"] == len(before)
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    ids = [row["case_id"] for row in rows]
+    assert len(ids) == 324 == len(set(ids))
+    assert first <= {p.name for p in parts(out)}  # what was saved stays as it was
+    r = run_cli("campaign", str(spec), "--out", str(out), "--resume", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["ran"] == 0
+
+
+def test_ctrl_c_stops_cleanly_with_what_is_done_saved(tmp_path):
+    spec = grid_spec(tmp_path, 18, 18, "sigint")
+    out = tmp_path / "out"
+    proc = start_campaign(str(spec), "--out", str(out), "--workers", "2")
+    try:
+        wait_for(lambda: parts(out), 60, "a first part file")
+        children = set(descendants(proc.pid))
+        os.killpg(proc.pid, signal.SIGINT)
+        _, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    assert children  # workers, the forkserver and its resource tracker: all end by themselves
+    wait_for(lambda: not {p for p in children if Path(f"/proc/{p}").exists()}, 10,
+             "every process of the campaign to end")
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert 0 < len(rows) < 324 and len({r["case_id"] for r in rows}) == len(rows)
+    assert (out / "report.html").exists()
