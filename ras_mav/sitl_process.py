@@ -59,10 +59,11 @@ class SitlOptions:
 
     def argv(self) -> list[str]:
         n, e, d = self.start_ned_m
-        out = ["--speed", f"{self.speed:g}", "--start", f"{n!r},{e!r},{d!r}",
+        # KEY=VALUE: a value starting with "-" (a wind from the south) is not an option
+        out = ["--speed", f"{self.speed:g}", f"--start={n!r},{e!r},{d!r}",
                "--seed", str(self.seed), "--autopilot", self.autopilot]
         if any(self.wind_ne_mps2):
-            out += ["--wind", f"{self.wind_ne_mps2[0]!r},{self.wind_ne_mps2[1]!r}"]
+            out += [f"--wind={self.wind_ne_mps2[0]!r},{self.wind_ne_mps2[1]!r}"]
         if self.gust_mps2:
             out += ["--gust", f"{self.gust_mps2!r}"]
         if self.noise_pos_m:

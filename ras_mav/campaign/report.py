@@ -83,10 +83,11 @@ def render(rows: list[dict[str, Any]], manifest: dict[str, Any]) -> str:
     rates = F.pass_rates(rows)
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{name}</title>"
              f"<style>{_CSS}</style></head><body><h1>Campaign {name} ({html.escape(mode)})</h1>"]
+    counts = html.escape(", ".join(f"{k} {v}" for k, v in sorted(statuses.items())))
     parts.append(f"<p>{len(rows)} of {manifest.get('cases', '?')} cases in the results; "
                  f"{passed} passed of {feasible} with a feasible start"
                  f"{f' ({100 * passed / feasible:.1f} %)' if feasible else ''}. "
-                 f"Statuses: {html.escape(', '.join(f'{k} {v}' for k, v in sorted(statuses.items())))}"
+                 f"Statuses: {counts}"
                  f". Worker time {sum(r.get('wall_s') or 0 for r in rows):.1f} s.</p>")
     if not rows:
         return "".join(parts) + "<p>No results yet.</p></body></html>"
