@@ -18,7 +18,8 @@
     gust_mps2 = 0.2, noise_pos_m = 0.02, noise_vel_mps = 0.0, lag_s = 0.05, seeds = 3
     [[campaign.faults]]            # fly mode: link faults through the relay (default: none)
     name = "loss20"
-    relay = ["both:loss=0.2"]      # `ras-mav relay --fault` items, in vehicle seconds
+    relay = ["both:loss=0.2"]      # `ras-mav relay --fault` items, in vehicle seconds;
+                                   # [] = no relay (a level to compare against)
 
 A bad file raises MissionError (file, key path, expected, found): one line, exit 2. Air levels
 and faults are read (and checked) in plan mode too, and ignored there: one spec can be run in
@@ -189,7 +190,7 @@ def _missions(r: _Keys, c: dict[str, Any], path: Path) -> tuple[tuple[str, Missi
     r.expect(isinstance(raw, list) and raw and all(isinstance(m, str) for m in raw),
              "campaign.missions", "a non-empty list of mission file paths", raw)
     out = []
-    for i, written in enumerate(raw):
+    for i, written in enumerate(list(raw or [])):
         found = resolve_mission_path(path, written)
         r.expect(found is not None, f"campaign.missions[{i}]",
                  "an existing mission file (relative to the spec, then the working directory)",
@@ -245,7 +246,7 @@ def _air(r: _Keys, t: dict[str, Any], key: str) -> AirLevel:
         r.expect(v >= 0, f"{key}.{k}", "a number >= 0", v)
     turn = t.get("turn_wind", True)
     r.expect(isinstance(turn, bool), f"{key}.turn_wind", "true or false", turn)
-    return AirLevel(name=name, wind_ne_mps2=(float(wind[0]), float(wind[1])),
+    return AirLevel(name=str(name), wind_ne_mps2=(float(wind[0]), float(wind[1])),
                     seeds=r.integer(t, "seeds", f"{key}.seeds", 1, minimum=1), turn_wind=turn,
                     **values)
 
@@ -256,17 +257,17 @@ def _fault(r: _Keys, t: dict[str, Any], key: str) -> FaultLevel:
     r.expect(isinstance(name, str) and name, f"{key}.name", "a non-empty string",
              name if name is not None else "nothing")
     items = t.get("relay")
-    r.expect(isinstance(items, list) and items and all(isinstance(i, str) for i in items),
-             f"{key}.relay", 'a non-empty list of relay faults ("both:loss=0.2")',
+    r.expect(isinstance(items, list) and all(isinstance(i, str) for i in items),
+             f"{key}.relay", 'a list of relay faults ("both:loss=0.2"; [] = a direct link)',
              items if items is not None else "nothing")
     from ras_mav.cli.relay import parse_faults  # the relay's own grammar, one parser for both
 
     try:
-        parse_faults(items)
+        parse_faults(list(items or []))
     except RasMavError as exc:
         raise MissionError(r.src, f"{key}.relay", "faults as `ras-mav relay --fault` takes them",
                            str(exc)) from None
-    return FaultLevel(name=name, relay=tuple(items))
+    return FaultLevel(name=str(name), relay=tuple(str(i) for i in items or []))
 
 
 def _finite(v: Any) -> bool:

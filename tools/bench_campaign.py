@@ -1,0 +1,186 @@
+"""Campaign throughput: plan cases/s on the pool (1, 2 workers) and on a local Dask cluster
+of 2 workers, fly flights/min (1, 2 workers, wall clock x10), peak memory per worker, and
+how the cost grows with the number of cases.
+
+    python tools/bench_campaign.py                 # Markdown table
+    python tools/bench_campaign.py --quick --json  # fewer cases
+
+Each run is `ras-mav campaign` as a user runs it (a subprocess); its own summary gives the
+campaign's wall time (from the spec's expansion to the last row, workers' start included).
+Peak memory is the largest VmHWM of the pool's worker processes (children of its
+forkserver), sampled every 0.2 s. Ratios are against the 1-worker pool of the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = (ROOT / "missions" / "paper.toml").as_posix()
+
+
+def _spec(tmp: Path, name: str, body: str) -> Path:
+    path = tmp / f"{name}.toml"
+    path.write_text(f'[campaign]\nname = "{name}"\nmissions = ["{PAPER}"]\n'
+                    f'planners = ["route-lp"]\n{body}')
+    return path
+
+
+def _tree() -> dict[int, int]:
+    parent = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    return parent
+
+
+def _workers(pid: int) -> list[int]:
+    parent = _tree()
+    kids = [p for p, q in parent.items() if q == pid]
+    return [p for p, q in parent.items() if q in kids]
+
+
+def _hwm_mb(pid: int) -> float:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
+
+
+def run(spec: Path, out: Path, *args: str) -> dict:
+    """One campaign; its summary plus the peak worker memory (MB)."""
+    proc = subprocess.Popen([sys.executable, "-m", "ras_mav", "campaign", str(spec), "--out",
+                             str(out), "--json", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
+    peak: dict[int, float] = {}
+    while proc.poll() is None:
+        for w in _workers(proc.pid):
+            peak[w] = max(peak.get(w, 0.0), _hwm_mb(w))
+        time.sleep(0.2)
+    out_text = proc.stdout.read() if proc.stdout else ""
+    summary = json.loads(out_text[out_text.index("{"):])
+    summary["peak_worker_mb"] = max(peak.values(), default=float("nan"))
+    return summary
+
+
+class Cluster:
+    """`dask scheduler` + 2 `dask worker` (1 thread each) on 127.0.0.1, free port."""
+
+    def __init__(self) -> None:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        dask = [sys.executable, "-m", "dask"]
+        quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL,
+                 "start_new_session": True}
+        self.procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port",
+                                        str(self.port), "--no-dashboard"], **quiet)]
+        time.sleep(3)
+        self.procs += [subprocess.Popen([*dask, "worker", self.address, "--nthreads", "1",
+                                         "--no-nanny", "--no-dashboard", "--host",
+                                         "127.0.0.1"], **quiet) for _ in range(2)]
+        from distributed import Client
+
+        with Client(self.address, timeout="60s") as c:
+            c.wait_for_workers(2, timeout=120)
+
+    def close(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in self.procs:
+            p.wait(20)
+
+
+def median_of(n: int, fn) -> dict:
+    runs = [fn(i) for i in range(n)]
+    runs.sort(key=lambda r: r["wall_s"])
+    return runs[len(runs) // 2]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer cases and flights")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per measurement (median)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="ras-mav-bench-campaign-"))
+    n_grid = 12 if args.quick else 20
+    flights = 2 if args.quick else 4
+    grid = _spec(tmp, "grid", f"[campaign.starts]\ngrid = [{n_grid}, {n_grid}]\n")
+    rows: list[dict] = []
+
+    def measure(label: str, spec: Path, unit: str, *extra: str) -> dict:
+        def once(i: int) -> dict:
+            return run(spec, tmp / f"{label}-{i}".replace(" ", "_"), *extra)
+
+        s = median_of(args.repeat, once)
+        rate = s["ran"] / s["wall_s"] * (60.0 if unit == "flights/min" else 1.0)
+        row = {"run": label, "cases": s["ran"], "wall_s": s["wall_s"], unit: rate,
+               "rate": rate, "unit": unit, "peak_worker_mb": s["peak_worker_mb"],
+               "passed": s["passed"], "statuses": s["statuses"]}
+        rows.append(row)
+        print(f"{label}: {s['ran']} in {s['wall_s']:.1f} s = {rate:.1f} {unit}",
+              file=sys.stderr)
+        return row
+
+    p1 = measure("plan, pool 1 worker", grid, "cases/s", "--workers", "1")
+    p2 = measure("plan, pool 2 workers", grid, "cases/s", "--workers", "2")
+    cluster = Cluster()
+    try:
+        d2 = measure("plan, Dask 2 workers", grid, "cases/s", "--scheduler", cluster.address)
+    finally:
+        cluster.close()
+    growth = []
+    for n in ((100, 400) if args.quick else (100, 400, 1600)):
+        spec = _spec(tmp, f"random{n}", f"[campaign.starts]\nrandom = {n}\nseed = 1\n")
+        growth.append(measure(f"plan, pool 2 workers, {n} random starts", spec, "cases/s",
+                              "--workers", "2"))
+    starts = ", ".join(f"[{0.5 + 0.5 * i}, 0.0, 0.5, 0.0]" for i in range(flights))
+    fly = _spec(tmp, "fly", f'mode = "fly"\n[campaign.starts]\nlist = [{starts}]\n')
+    f1 = measure("fly x10, pool 1 worker", fly, "flights/min", "--workers", "1",
+                 "--keep-logs", "none")
+    f2 = measure("fly x10, pool 2 workers", fly, "flights/min", "--workers", "2",
+                 "--keep-logs", "none")
+    ratios = {"pool 2 / 1 (plan)": p2["rate"] / p1["rate"],
+              "Dask 2 / pool 2 (plan)": d2["rate"] / p2["rate"],
+              "pool 2 / 1 (fly)": f2["rate"] / f1["rate"]}
+    per_case = [g["wall_s"] / g["cases"] for g in growth]
+    ratios.update({f"time per case, {g['cases']} vs {growth[0]['cases']} cases":
+                   t / per_case[0] for g, t in zip(growth, per_case, strict=True)})
+    if args.json:
+        print(json.dumps({"rows": rows, "ratios": ratios}, indent=1))
+        return 0
+    print("| run | cases | wall s | rate | peak worker MB | passed | statuses |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        st = ", ".join(f"{k} {v}" for k, v in r["statuses"].items())
+        print(f"| {r['run']} | {r['cases']} | {r['wall_s']:.1f} | {r['rate']:.1f} {r['unit']} "
+              f"| {r['peak_worker_mb']:.0f} | {r['passed']} | {st} |")
+    print()
+    for k, v in ratios.items():
+        print(f"- {k}: {v:.2f}")
+    print(f"- median wall s per plan case over the growth runs: "
+          f"{statistics.median(per_case) * 1e3:.1f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
