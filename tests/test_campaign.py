@@ -267,3 +267,22 @@ def test_ctrl_c_stops_cleanly_with_what_is_done_saved(tmp_path):
     rows = pq.read_table(out / "results.parquet").to_pylist()
     assert 0 < len(rows) < 324 and len({r["case_id"] for r in rows}) == len(rows)
     assert (out / "report.html").exists()
+
+
+def test_progress_bar_on_a_terminal_and_plain_lines_otherwise():
+    import io
+
+    from ras_mav.campaign.progress import Progress
+
+    tty, plain = io.StringIO(), io.StringIO()
+    bars = [Progress(4, stream=tty, tty=True), Progress(4, stream=plain, tty=False)]
+    for p in bars:
+        p.row({"status": "solved", "mode": "plan", "passed": True})
+        p.row({"status": "error", "mode": "plan", "passed": False})
+        p.tick(force=True)
+        p.finish()
+    assert tty.getvalue().startswith("\r[###############") and "2/4 cases" in tty.getvalue()
+    assert "1 failed" in tty.getvalue() and "ETA" in tty.getvalue()
+    lines = plain.getvalue().splitlines()
+    assert lines and all(ln.startswith("campaign: 2/4 cases") for ln in lines)
+    assert "\r" not in plain.getvalue()

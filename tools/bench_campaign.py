@@ -63,19 +63,31 @@ def _hwm_mb(pid: int) -> float:
     return 0.0
 
 
+def _cpu_s(pid: int) -> float:
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 def run(spec: Path, out: Path, *args: str) -> dict:
-    """One campaign; its summary plus the peak worker memory (MB)."""
+    """One campaign; its summary plus the peak worker memory (MB) and the workers' CPU
+    seconds (user + system, last sample before each worker ended)."""
     proc = subprocess.Popen([sys.executable, "-m", "ras_mav", "campaign", str(spec), "--out",
                              str(out), "--json", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
     peak: dict[int, float] = {}
+    cpu: dict[int, float] = {}
     while proc.poll() is None:
         for w in _workers(proc.pid):
             peak[w] = max(peak.get(w, 0.0), _hwm_mb(w))
+            cpu[w] = max(cpu.get(w, 0.0), _cpu_s(w))
         time.sleep(0.2)
     out_text = proc.stdout.read() if proc.stdout else ""
     summary = json.loads(out_text[out_text.index("{"):])
     summary["peak_worker_mb"] = max(peak.values(), default=float("nan"))
+    summary["worker_cpu_s"] = sum(cpu.values()) if cpu else float("nan")
     return summary
 
 
@@ -135,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         rate = s["ran"] / s["wall_s"] * (60.0 if unit == "flights/min" else 1.0)
         row = {"run": label, "cases": s["ran"], "wall_s": s["wall_s"], unit: rate,
                "rate": rate, "unit": unit, "peak_worker_mb": s["peak_worker_mb"],
+               "cpu_ms_per_case": 1e3 * s["worker_cpu_s"] / max(1, s["ran"]),
                "passed": s["passed"], "statuses": s["statuses"]}
         rows.append(row)
         print(f"{label}: {s['ran']} in {s['wall_s']:.1f} s = {rate:.1f} {unit}",
@@ -168,12 +181,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps({"rows": rows, "ratios": ratios}, indent=1))
         return 0
-    print("| run | cases | wall s | rate | peak worker MB | passed | statuses |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores)\n")
+    print("| run | cases | wall s | rate | worker CPU ms per case | peak worker MB | passed | "
+          "statuses |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         st = ", ".join(f"{k} {v}" for k, v in r["statuses"].items())
         print(f"| {r['run']} | {r['cases']} | {r['wall_s']:.1f} | {r['rate']:.1f} {r['unit']} "
-              f"| {r['peak_worker_mb']:.0f} | {r['passed']} | {st} |")
+              f"| {r['cpu_ms_per_case']:.0f} | {r['peak_worker_mb']:.0f} | {r['passed']} "
+              f"| {st} |")
     print()
     for k, v in ratios.items():
         print(f"- {k}: {v:.2f}")

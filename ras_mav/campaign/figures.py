@@ -99,15 +99,17 @@ def starts_figure(rows: list[Row], geometry: dict[str, dict[str, Any]]) -> bytes
 
 
 def pass_rates(rows: list[Row]) -> list[dict[str, Any]]:
-    """Per (air, fault): cases, feasible cases, passed, pass rate among feasible starts."""
-    groups: dict[tuple[str, str], list[Row]] = defaultdict(list)
+    """Per (planner, air, fault): cases, feasible cases, passed, pass rate among feasible
+    starts."""
+    groups: dict[tuple[str, str, str], list[Row]] = defaultdict(list)
     for r in rows:
-        groups[(r["air"], r["fault"])].append(r)
+        groups[(r["planner"], r["air"], r["fault"])].append(r)
     out = []
-    for (air, fault), rs in sorted(groups.items()):
+    for (planner, air, fault), rs in sorted(groups.items()):
         feasible = [r for r in rs if r["status"] not in ("infeasible", "invalid")]
         passed = sum(bool(r.get("passed")) for r in feasible)
-        out.append({"air": air, "fault": fault, "cases": len(rs), "feasible": len(feasible),
+        out.append({"planner": planner, "air": air, "fault": fault, "cases": len(rs),
+                    "feasible": len(feasible),
                     "passed": passed,
                     "rate": passed / len(feasible) if feasible else math.nan})
     return out
@@ -115,7 +117,7 @@ def pass_rates(rows: list[Row]) -> list[dict[str, Any]]:
 
 def pass_rate_figure(rates: list[dict[str, Any]]) -> bytes:
     fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(rates) + 2), 3.2))
-    labels = [r["air"] if r["fault"] == "none" else f"{r['air']}\n{r['fault']}" for r in rates]
+    labels = [f"{r['planner']}\nair {r['air']}\nfault {r['fault']}" for r in rates]
     vals = [0.0 if math.isnan(r["rate"]) else 100 * r["rate"] for r in rates]
     bars = ax.bar(range(len(rates)), vals, color="#3a6ea5")
     for b, r in zip(bars, rates, strict=True):
@@ -124,7 +126,7 @@ def pass_rate_figure(rates: list[dict[str, Any]]) -> bytes:
     ax.set_xticks(range(len(rates)), labels, fontsize=8)
     ax.set_ylim(0, 110)
     ax.set_ylabel("passed, % of feasible starts")
-    ax.set_title("Pass rate per air level and fault", fontsize=10)
+    ax.set_title("Pass rate per planner, air level and fault", fontsize=10)
     return _png(fig)
 
 

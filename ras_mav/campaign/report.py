@@ -94,8 +94,9 @@ def render(rows: list[dict[str, Any]], manifest: dict[str, Any]) -> str:
     parts.append("<h2>Starts by outcome</h2>" + _img(F.starts_figure(rows, geometry),
                                                      "start positions by outcome"))
     parts.append("<h2>Pass rates</h2>" + _img(F.pass_rate_figure(rates), "pass rates"))
-    parts.append(_table(["air", "fault", "cases", "feasible", "passed", "pass rate"],
-                        [[r["air"], r["fault"], r["cases"], r["feasible"], r["passed"],
+    parts.append(_table(["planner", "air", "fault", "cases", "feasible", "passed", "pass rate"],
+                        [[r["planner"], r["air"], r["fault"], r["cases"], r["feasible"],
+                          r["passed"],
                           "" if math.isnan(r["rate"]) else f"{100 * r['rate']:.1f} %"]
                          for r in rates]))
     parts.append("<h2>Distributions</h2>" + _img(F.distributions_figure(rows),
