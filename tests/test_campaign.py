@@ -286,3 +286,23 @@ def test_progress_bar_on_a_terminal_and_plain_lines_otherwise():
     lines = plain.getvalue().splitlines()
     assert lines and all(ln.startswith("campaign: 2/4 cases") for ln in lines)
     assert "\r" not in plain.getvalue()
+
+
+def test_lockstep_is_carried_but_not_yet_available(tmp_path):
+    """`lockstep = true` is accepted with a note and flies on the wall clock (item 5 later);
+    the clock is part of the case id."""
+    body = f"""
+[campaign]
+mode = "fly"
+missions = ["{(MISSIONS / 'paper.toml').as_posix()}"]
+lockstep = {{}}
+[campaign.starts]
+list = [[0.5, 0.0, 0.5, 0.0]]
+"""
+    on = load_spec(write_spec(tmp_path, body.format("true"), "on.toml"))
+    off = load_spec(write_spec(tmp_path, body.format("false"), "off.toml"))
+    assert on.lockstep_requested and any("not yet available" in n for n in on.notes)
+    assert not off.notes
+    (case,) = expand(on)
+    assert not case.lockstep and case.clock == "wall x10"
+    assert case.case_id == expand(off)[0].case_id
