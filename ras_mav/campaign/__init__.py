@@ -6,8 +6,6 @@ flight stack only through flight.py.
 """
 
 from ras_mav.campaign.cases import Case, expand
-from ras_mav.campaign.results import read_results
-from ras_mav.campaign.run import run_campaign
 from ras_mav.campaign.spec import CampaignSpec, load_spec
 
-__all__ = ["CampaignSpec", "Case", "expand", "load_spec", "read_results", "run_campaign"]
+__all__ = ["CampaignSpec", "Case", "expand", "load_spec"]

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ras_mav.campaign.cases import Case
-from ras_mav.campaign.results import empty_row
+from ras_mav.campaign.columns import empty_row
 from ras_mav.mission import Mission, parse_mission
 from ras_mav.plan import Plan
 from ras_mav.planning import PlanStatus, solve_mission

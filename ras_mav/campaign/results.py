@@ -18,66 +18,19 @@ from typing import Any
 import pyarrow as pa  # type: ignore[import-untyped]
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
+from ras_mav.campaign.columns import COLUMNS, NAMES, empty_row
 from ras_mav.errors import UsageError
+
+__all__ = ["NAMES", "SCHEMA", "ResultStore", "check_out_dir", "done_ids", "empty_row",
+           "read_results"]
 
 RESULTS = "results.parquet"
 MANIFEST = "campaign.json"
 FORMAT_TAG = "ras-mav.campaign/1"
 
-# Column, type, meaning (units in the names; field units where not said otherwise).
-COLUMNS: tuple[tuple[str, pa.DataType, str], ...] = (
-    ("case_id", pa.string(), "hash of the case's parameters"),
-    ("mode", pa.string(), "plan | fly"),
-    ("mission", pa.string(), "mission name"),
-    ("mission_file", pa.string(), "as written in the spec"),
-    ("planner", pa.string(), "planner name"),
-    ("planner_seed", pa.int64(), "seed given to the planner"),
-    ("repeat", pa.int64(), "0 .. repeats-1"),
-    ("start_x", pa.float64(), "start position x"),
-    ("start_vx", pa.float64(), "start velocity x"),
-    ("start_y", pa.float64(), "start position y"),
-    ("start_vy", pa.float64(), "start velocity y"),
-    ("air", pa.string(), "air level name (plan mode: none)"),
-    ("seed", pa.int64(), "air seed: SITL disturbances and wind direction"),
-    ("wind_n_mps2", pa.float64(), "the wind flown, north"),
-    ("wind_e_mps2", pa.float64(), "the wind flown, east"),
-    ("fault", pa.string(), "fault level name"),
-    ("clock", pa.string(), "fly mode: 'wall xS' (lockstep later)"),
-    ("status", pa.string(), "solved | infeasible | invalid | timeout | failed | error | "
-                            "worker_died"),
-    ("passed", pa.bool_(), "solved and verified; in fly mode also flown ok and truth safe, "
-                           "reached and stayed"),
-    ("verified", pa.bool_(), "the independent verifier accepts the plan"),
-    ("message", pa.string(), "why, in one line"),
-    ("margin_used", pa.float64(), "clearance margin the plan keeps"),
-    ("planning_time_s", pa.float64(), "planner wall time"),
-    ("flight_duration_s", pa.float64(), "planned time to rest in the target"),
-    ("reach_time_s", pa.float64(), "planned time of first entry into the target"),
-    ("min_clearance", pa.float64(), "plan's smallest distance to a box (field units)"),
-    ("flown_ok", pa.bool_(), "the flight completed and its flown verdict holds"),
-    ("fly_exit", pa.int64(), "as `ras-mav fly` would exit: 0, 1, 2 (link), 130"),
-    ("fly_reason", pa.string(), "the executive's one-line outcome"),
-    ("truth_min_clearance_m", pa.float64(), "SITL truth's smallest distance to a box, m"),
-    ("truth_reached", pa.bool_(), "SITL truth entered the target (position and speed)"),
-    ("truth_stayed", pa.bool_(), "and never left the target box afterwards"),
-    ("settle_depth_m", pa.float64(), "final truth position's depth inside the target box, m"),
-    ("max_tracking_error_m", pa.float64(), "executive's largest path error, m"),
-    ("tracking_rms_m", pa.float64(), "analysis: horizontal RMS flown - planned, m"),
-    ("analysis_ok", pa.bool_(), "analysis of the log: flown spec holds"),
-    ("stream_rate_hz", pa.float64(), "analysis: achieved setpoint rate"),
-    ("stream_gaps", pa.int64(), "analysis: setpoint gaps over 2 periods"),
-    ("link_lost", pa.int64(), "analysis: frames lost by sequence gaps"),
-    ("flight_time_s", pa.float64(), "vehicle time from stream start to end of stay"),
-    ("log_path", pa.string(), "flight log, relative to DIR (null when not kept)"),
-    ("attempts", pa.int64(), "worker processes the case needed (2 = one died)"),
-    ("wall_s", pa.float64(), "wall time of the case in its worker"),
-)
-SCHEMA = pa.schema([(name, kind) for name, kind, _ in COLUMNS])
-NAMES = tuple(SCHEMA.names)
-
-
-def empty_row() -> dict[str, Any]:
-    return dict.fromkeys(NAMES)
+_ARROW = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64(),
+          "bool": pa.bool_()}
+SCHEMA = pa.schema([(name, _ARROW[kind]) for name, kind, _ in COLUMNS])
 
 
 def read_results(out_dir: str | Path) -> pa.Table:
