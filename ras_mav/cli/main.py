@@ -19,7 +19,8 @@ from ras_mav import __version__, fileio
 from ras_mav.cli._common import number
 from ras_mav.errors import RasMavError
 
-SUBCOMMANDS = ("plan", "verify", "compile", "sitl", "fly", "analyze", "replay", "relay")
+SUBCOMMANDS = ("plan", "verify", "compile", "sitl", "fly", "analyze", "replay", "relay",
+               "campaign")
 
 
 class _Parser(argparse.ArgumentParser):
