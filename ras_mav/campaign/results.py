@@ -15,8 +15,8 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-import pyarrow as pa  # type: ignore[import-untyped]
-import pyarrow.parquet as pq  # type: ignore[import-untyped]
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from ras_mav.campaign.columns import COLUMNS, NAMES, empty_row
 from ras_mav.errors import UsageError
