@@ -1,8 +1,9 @@
 """Clock: the one source of ground time and waiting for the flight path.
 
 Every time read and every sleep or wait in the flight (executive, watchdog, offboard
-scheduling, telemetry and ACK waits, the GCS heartbeat) goes through a Clock, so that a
-lockstep SITL can later drive the ground side with simulated time instead of the wall.
+scheduling, telemetry and ACK waits, the GCS heartbeat) goes through a Clock, and so do the
+flight's own threads (started and joined through it), so that a lockstep SITL can drive
+the ground side with simulated time instead of the wall (ras_mav/lockstep.py).
 `WallClock` is the default: the host's monotonic clock and real sleeps.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from typing import Protocol
 
 
@@ -44,6 +46,21 @@ class Clock(Protocol):
         """Calendar time, s since the epoch (for log metadata only)."""
         ...
 
+    def start_thread(self, target: Callable[[], None], name: str) -> threading.Thread:
+        """Start a daemon thread of the flight (one that waits on this clock)."""
+        ...
+
+    def join(self, thread: threading.Thread, timeout_s: float) -> None:
+        """Wait until `thread` (started by start_thread) ended, at most timeout_s."""
+        ...
+
+
+def start_daemon(target: Callable[[], None], name: str) -> threading.Thread:
+    """A started daemon thread (the wall and manual clocks' start_thread)."""
+    thread = threading.Thread(target=target, name=name, daemon=True)
+    thread.start()
+    return thread
+
 
 class WallClock:
     """The host's clocks: time.monotonic_ns and real sleeps (the last millisecond spun, so
@@ -74,6 +91,12 @@ class WallClock:
 
     def unix_s(self) -> float:
         return time.time()
+
+    def start_thread(self, target: Callable[[], None], name: str) -> threading.Thread:
+        return start_daemon(target, name)
+
+    def join(self, thread: threading.Thread, timeout_s: float) -> None:
+        thread.join(max(0.0, timeout_s))
 
 
 WALL = WallClock()
@@ -111,3 +134,9 @@ class ManualClock:
 
     def unix_s(self) -> float:
         return self.t_s
+
+    def start_thread(self, target: Callable[[], None], name: str) -> threading.Thread:
+        return start_daemon(target, name)
+
+    def join(self, thread: threading.Thread, timeout_s: float) -> None:
+        thread.join(max(0.0, timeout_s))

@@ -50,6 +50,7 @@ class SitlOptions:
     noise_vel_mps: float = 0.0
     lag_s: float = 0.0
     autopilot: str = "px4"
+    lockstep: bool = False  # vehicle time only as the ground grants it (speed unused)
 
     @classmethod
     def for_mission(cls, mission, speed: float, autopilot: str = "px4",
@@ -69,6 +70,8 @@ class SitlOptions:
         # KEY=VALUE: a value starting with "-" (a wind from the south) is not an option
         out = ["--speed", f"{self.speed:g}", f"--start={n!r},{e!r},{d!r}",
                "--seed", str(self.seed), "--autopilot", self.autopilot]
+        if self.lockstep:
+            out += ["--lockstep"]
         if any(self.wind_ne_mps2):
             out += [f"--wind={self.wind_ne_mps2[0]!r},{self.wind_ne_mps2[1]!r}"]
         if self.gust_mps2:

@@ -17,6 +17,7 @@ from typing import NoReturn
 
 from .config import SitlConfig
 from .disturbances import DisturbanceConfig
+from .lockstep import tick_ms
 from .params import SPECS
 from .persona import PERSONAS
 from .server import SitlServer
@@ -216,6 +217,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--physics-hz", type=_ranged(10, 10000), default=250.0)
     p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="vehicle time advances only as the ground grants it (see README, Lockstep); "
+        "--speed is then unused",
+    )
+    p.add_argument(
         "--duration",
         type=_positive,
         default=None,
@@ -322,6 +329,7 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         physics_hz=args.physics_hz,
         truth_csv=args.truth_csv,
         duration_s=args.duration,
+        lockstep=args.lockstep,
     )
     if args.home is not None:
         cfg.home_lat_deg, cfg.home_lon_deg, cfg.home_alt_m = args.home
@@ -338,7 +346,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         cfg = config_from_args(args)
-    except (KeyFileError, ParamArgError) as exc:
+        if cfg.lockstep:
+            tick_ms(cfg.physics_hz)
+    except (KeyFileError, ParamArgError, ValueError) as exc:
         print(f"sitl: error: {exc}", file=sys.stderr)
         return 2
     cfg.on_event = _say

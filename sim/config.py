@@ -46,6 +46,7 @@ class SitlConfig:
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     signing_key: bytes | None = None
     physics_hz: float = 250.0
+    lockstep: bool = False  # the ground grants vehicle time (sim/lockstep.py); speed unused
     truth_csv: Path | None = None
     truth_hz: float = 50.0
     duration_s: float | None = None

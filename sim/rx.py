@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from . import signing
 from .commander import CommandOutcome
+from .lockstep import LOCKSTEP_CMD
 from .tracking import SetpointError, parse_local_ned
 
 if TYPE_CHECKING:
@@ -152,6 +153,9 @@ class RxHandler:
 
     def _command_long(self, msg, addr) -> None:
         if not self._for_us(msg.target_system, msg.target_component):
+            return
+        if msg.command == LOCKSTEP_CMD and self.srv.lockstep is not None:
+            self.srv.lockstep.grant(msg, addr)
             return
         self.srv.count("commands")
         params = (

@@ -25,6 +25,7 @@ from .clock import ScaledClock
 from .commander import Commander
 from .config import SitlConfig
 from .disturbances import Disturbances
+from .lockstep import LockstepLoop
 from .params import Params
 from .persona import PERSONAS
 from .px4_control import Px4PositionController, Px4Vehicle
@@ -98,6 +99,7 @@ class SitlServer:
         self._dt_s = 1.0 / config.physics_hz
         self._t_s = 0.0
         self.physics_steps = 0
+        self.lockstep = LockstepLoop(self) if config.lockstep else None  # ValueError: bad tick
         self.clock_slips = 0
         self._capture = _Capture()
         self._tx = mav2.MAVLink(self._capture, srcSystem=1, srcComponent=1)
@@ -174,6 +176,7 @@ class SitlServer:
             f"sitl: ready autopilot={self.persona.name} listen={self.config.bind_host}:{self.port}"
             f" targets={tg} speed={self.config.speed:g} physics_hz={self.config.physics_hz:g}"
             f" signing={'on' if self.config.signing_key else 'off'}"
+            f" lockstep={'on' if self.lockstep is not None else 'off'}"
         )
 
     def truth(self) -> TruthState:
@@ -325,8 +328,11 @@ class SitlServer:
         if dist is not None and self.fc.armed and not self.vehicle.on_ground:
             acc = acc + dist
         self.vehicle.step(acc, dt, self.fc.armed)
-        self._t_s += dt
         self.physics_steps += 1
+        if self.lockstep is not None:  # exact: whole ticks of whole milliseconds
+            self._t_s = self.physics_steps * self.lockstep.tick_ms / 1000.0
+        else:
+            self._t_s += dt
         self._write_truth()
 
     def _periodic(self) -> None:
@@ -347,6 +353,9 @@ class SitlServer:
             wall_end = time.monotonic() + self.config.duration_s
         self._last_counters_wall = time.monotonic()
         try:
+            if self.lockstep is not None:
+                self.lockstep.run(wall_end)
+                return
             while not self._stop.is_set():
                 if wall_end is not None and time.monotonic() >= wall_end:
                     break

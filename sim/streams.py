@@ -164,7 +164,7 @@ class MessageFactory:
     def build(self, msgid: int, t_s: float) -> mav2.MAVLink_message | None:
         """One message of type ``msgid`` at vehicle time ``t_s``, or None if not buildable."""
         fc, veh = self.fc, self.fc.vehicle
-        ms = int(t_s * 1000.0) & 0xFFFFFFFF
+        ms = int(t_s * 1000.0 + 1e-6) & 0xFFFFFFFF  # whole ms exactly (lockstep times)
         m = self.mav
         if msgid == mav2.MAVLINK_MSG_ID_HEARTBEAT:
             return self.heartbeat()

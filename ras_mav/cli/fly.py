@@ -2,7 +2,9 @@
 
 `--sitl` runs the built-in SITL as a child process (`python -m sim`) at the mission's start
 with its speed factor and disturbances, and always stops it; `--connect URL` flies a real
-endpoint and refuses to without an explicit [frame] in the mission.
+endpoint and refuses to without an explicit [frame] in the mission. `--lockstep` flies on a
+LockstepClock (ras_mav/lockstep.py): the ground grants the SITL its vehicle time frame by
+frame, so the flight runs as fast as the CPU allows and repeats bit for bit.
 
 The log is recorded into a temporary file beside `--log` and renamed over it when the
 vehicle first answers: a bad URL or a silent endpoint never touches a previous log (a
@@ -21,11 +23,14 @@ from typing import TYPE_CHECKING, Any
 from ras_mav import fileio
 from ras_mav.cli._common import hard_deadline, in_range, print_json
 from ras_mav.cli._planning import add_planning_options, planning_choice
+from ras_mav.clock import WALL, Clock
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
+from ras_mav.link.lockstep import lockstep_line, lockstep_metadata, wait_for_lock
 from ras_mav.link.signing import load_key_file
 from ras_mav.link.transport import open_link
+from ras_mav.lockstep import LockstepClock
 from ras_mav.mission import Mission, load_mission
 from ras_mav.plan import Plan
 from ras_mav.planning import solve_mission
@@ -56,6 +61,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, a serial device")
     p.add_argument("--speed", type=float, help="SITL speed factor, 0.01-100 "
                    "(default: the mission's)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="lockstep: vehicle time advances only as both sides have processed "
+                   "it (as fast as the CPU allows, reproducible); --sitl starts the SITL with "
+                   "--lockstep, --connect needs a vehicle started so")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4",
                    help="SITL persona (with --sitl)")
     p.add_argument("--log", default="out/flight.mcap", help="flight log (default out/flight.mcap)")
@@ -78,12 +87,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     in_range("--speed", args.speed, 0.01, 100)
+    if args.lockstep and args.speed is not None:
+        raise UsageError("--speed", "no speed factor with --lockstep (it runs as fast as the "
+                         "CPU allows)", f"--speed {args.speed:g}")
     in_range("--timeout", args.timeout, 0.01, 3600, "s")
     log = fileio.check_output(args.log, "--log")
     attachments = [(Path(name), fileio.read_bytes(name, "attachment", _attach_error(name)))
                    for name in args.attach]
     mission, plan = _mission_and_plan(args)
     speed = args.speed if args.speed is not None else mission.flight.speed
+    if args.lockstep:
+        speed = 1.0  # ground time is vehicle time
     if args.connect is not None and not mission.frame.explicit:
         raise UsageError("--connect", "a mission with an explicit [frame] (m_per_unit, "
                          "origin_ned_m, alt_m) to fly a real endpoint",
@@ -92,9 +106,10 @@ def run(args: argparse.Namespace) -> int:
     sitl = None
     try:
         if args.connect is not None:
-            url, clock_rate = args.connect, args.speed
+            url, clock_rate = args.connect, 1.0 if args.lockstep else args.speed
         else:
-            sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file)
+            sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file,
+                                    args.lockstep)
             clock_rate = speed
         sitl_meta = sitl.options.to_metadata() if sitl is not None else None
         result, log_problem = _fly_logged(mission, plan, url, log, args, clock_rate, key,
@@ -166,7 +181,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
 
     tmp = fileio.new_temp(log, "--log")
     existed = log.exists()
-    rec = Recorder(tmp)
+    clock: Clock = LockstepClock() if args.lockstep else WALL
+    rec = Recorder(tmp, clock=clock)
     live = _live_view(args.foxglove, rec)
     rec.start()
     promoted: list[bool] = []
@@ -179,15 +195,19 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
             rec.rename(log)
 
     try:
-        link = open_link(url, tap=tap, signing_key=key)
+        link = open_link(url, tap=tap, signing_key=key, clock=clock)
         opened = True
         rec.metadata("signing", {"enabled": str(key is not None).lower(),
                                  "key_id": link.signing_key_id or ""})
         if sitl_meta is not None:
             rec.metadata("sitl", sitl_meta)
         try:
+            wait_for_lock(link, args.timeout)
             result = fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
                          progress=progress, heartbeat_timeout_s=args.timeout)
+            if isinstance(clock, LockstepClock):
+                progress(lockstep_line(clock))
+                rec.metadata("lockstep", lockstep_metadata(clock))
         except LinkError as exc:
             rec.log(f"error: {exc}", 4)
             raise
@@ -246,13 +266,16 @@ def _attach(rec: Recorder, path: Path, data: bytes) -> None:
 
 
 def _start_sitl(mission: Mission, speed: float, autopilot: str,
-                key_file: str | None = None) -> tuple[SitlProcess, str]:
+                key_file: str | None = None, lockstep: bool = False
+                ) -> tuple[SitlProcess, str]:
     """`python -m sim` at the mission's start (on the ground), sending to a fresh port."""
     port = free_udp_port()
     options = SitlOptions.for_mission(mission, speed, autopilot)
+    options.lockstep = lockstep
     extra = ("--signing-key-file", key_file) if key_file else ()
     sitl = SitlProcess(options, port, extra_args=extra).start()
-    print(f"sitl: started (speed {speed:g}, {autopilot}), link udpin:127.0.0.1:{port}")
+    pace = "lockstep" if lockstep else f"speed {speed:g}"
+    print(f"sitl: started ({pace}, {autopilot}), link udpin:127.0.0.1:{port}")
     return sitl, f"udpin:127.0.0.1:{port}"
 
 

@@ -27,11 +27,10 @@ class GcsHeartbeat:
     def __init__(self, link: Link, rate: Callable[[], float] = lambda: 1.0) -> None:
         self.link, self.rate = link, rate
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="ras-mav-heartbeat",
-                                        daemon=True)
+        self._thread: threading.Thread | None = None
 
     def start(self) -> GcsHeartbeat:
-        self._thread.start()
+        self._thread = self.link.clock.start_thread(self._run, "ras-mav-heartbeat")
         return self
 
     def stop(self) -> None:

@@ -81,9 +81,7 @@ class Offboard:
         self.set_hold(pos_ned_m, "prime")
         if not self.active:
             self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name="ras-mav-offboard",
-                                            daemon=True)
-            self._thread.start()
+            self._thread = self.ground.start_thread(self._run, "ras-mav-offboard")
         t0 = self.ground.monotonic_s()
         while self.ground.monotonic_s() - t0 < min_s or self.sent < 5:
             self.ground.sleep(0.02)
@@ -120,7 +118,7 @@ class Offboard:
         """Stop sending (the autopilot will fail safe if still in offboard)."""
         self._stop.set()
         if self._thread is not None:
-            self._thread.join(2.0)
+            self.ground.join(self._thread, 2.0)
 
     def send_setpoint(self, index: int, phase: str, t_s: float, pos: np.ndarray,
                       vel: np.ndarray, acc: np.ndarray, fb: np.ndarray,

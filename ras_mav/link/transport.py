@@ -5,8 +5,10 @@ device[,baud]); packing and parsing use an explicit MAVLink 2 `common` dialect o
 environment variable or module global decides the wire version. A reader thread parses
 incoming bytes; every frame in and out becomes a MavFrame handed to the `tap` (the
 recorder) and to subscribers. Send times are taken right after the bytes leave, on the
-injected Clock. The dialect object is private to `ras_mav.link`: the facades (action,
-offboard, telemetry, heartbeat) encode every message ras-mav sends.
+injected Clock. With a LockstepClock the reader thread runs the lockstep protocol instead
+(link/lockstep.py): it delivers each frame's datagrams at the frame's end. The dialect
+object is private to `ras_mav.link`: the facades (action, offboard, telemetry, heartbeat)
+encode every message ras-mav sends.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from ras_mav.errors import LinkError
 from ras_mav.link import _protocol as protocol
 from ras_mav.link.signing import enable_signing, key_id
 from ras_mav.link.urls import pymavlink_url
+from ras_mav.lockstep import LockstepClock
 
 
 @dataclass
@@ -119,7 +122,12 @@ class Link:
         # UDP delivers whole datagrams: each is parsed on its own, so that a truncated
         # frame from anyone cannot swallow the start of the vehicle's next datagram.
         self._datagrams = udp
-        self._thread = threading.Thread(target=self._read_loop, name="ras-mav-link", daemon=True)
+        reader = self._read_loop
+        if isinstance(clock, LockstepClock):
+            from ras_mav.link.lockstep import Pump
+
+            reader = Pump(self, clock).run
+        self._thread = threading.Thread(target=reader, name="ras-mav-link", daemon=True)
         self._thread.start()
 
     # -- sending -------------------------------------------------------------------------
@@ -140,6 +148,15 @@ class Link:
             frame = self._write(buf, _parse_one(buf))
         self._deliver(frame)
         return frame
+
+    def send_control(self, msg: Message) -> None:
+        """Send a message that is not part of the flight (a lockstep grant): no frame, no
+        index, not recorded."""
+        with self._send_lock:
+            buf = bytes(msg.pack(self._mav))
+            self._mav.seq = (self._mav.seq + 1) % 256
+            with self._conn_lock:
+                self._conn.write(buf)
 
     def _write(self, buf: bytes, msg: Message | None) -> MavFrame:
         """Write buf (the send lock held) and stamp its frame right after the bytes left."""
@@ -185,6 +202,8 @@ class Link:
 
     def close(self) -> None:
         self._stop.set()
+        if isinstance(self.clock, LockstepClock):
+            self.clock.close()  # the flight is over: nothing waits for vehicle time now
         self._thread.join(2.0)
         try:
             self._conn.close()
@@ -219,17 +238,32 @@ class Link:
                     self.clock.sleep(0.005)
                 continue
             t = self.clock.monotonic_ns()
-            if self._datagrams:
-                self._reset_parser()
-            for msg in self._mav.parse_buffer(data) or []:
-                self._deliver(self._rx_frame(msg, t))
+            for item in self._parse_datagram(data):
+                self._deliver_rx(item, t)
 
-    def _reset_parser(self) -> None:
-        leftover = _drop_partial(self._mav)
-        if leftover:
+    def _read_datagram(self, timeout_s: float) -> bytes:
+        """The next datagram (bytes read, on a stream), b"" if none within timeout_s."""
+        return _read_once(self._conn, self._conn_lock, timeout_s)
+
+    def _parse_datagram(self, data: bytes) -> list[Message | bytes]:
+        """The messages in `data`, after the bytes a previous datagram left unparsed (on UDP
+        each datagram is parsed on its own)."""
+        out: list[Message | bytes] = []
+        if self._datagrams:
+            leftover = _drop_partial(self._mav)
+            if leftover:
+                out.append(leftover)
+        out.extend(self._mav.parse_buffer(data) or [])
+        return out
+
+    def _deliver_rx(self, item: Message | bytes, t: int) -> None:
+        """Deliver one received message (or unparsed bytes) stamped t."""
+        if isinstance(item, bytes):
             self.bad_count += 1
-            self._deliver(_frame_of(self.clock.monotonic_ns(), "rx", leftover, None,
-                                    self._next_rx_index()))
+            frame = _frame_of(t, "rx", item, None, self._next_rx_index())
+        else:
+            frame = self._rx_frame(item, t)
+        self._deliver(frame)
 
     def _next_rx_index(self) -> int:
         index = self._rx_index
@@ -279,9 +313,10 @@ def _frame_of(t_ns: int, direction: str, raw: bytes, msg: Message | None,
                     msg.get_type(), _signed(raw), True, index, msg)
 
 
-def _read_once(conn: mavutil.mavfile, lock: AbstractContextManager[Any]) -> bytes:
-    """The bytes that arrived (one datagram on UDP), b"" if none within 50 ms."""
-    if getattr(conn, "fd", None) is not None and not conn.select(0.05):
+def _read_once(conn: mavutil.mavfile, lock: AbstractContextManager[Any],
+               timeout_s: float = 0.05) -> bytes:
+    """The bytes that arrived (one datagram on UDP), b"" if none within timeout_s."""
+    if getattr(conn, "fd", None) is not None and not conn.select(timeout_s):
         return b""
     with lock:
         data = conn.recv()

@@ -29,6 +29,7 @@ from typing import Any, Protocol
 from mcap.writer import CompressionType, Writer
 
 from ras_mav import __version__, fileio
+from ras_mav.clock import WALL, Clock
 from ras_mav.record import schemas
 
 _STOP = object()
@@ -96,8 +97,9 @@ class Recorder:
     """
 
     def __init__(self, path: str | Path, flush_interval_s: float = 0.5,
-                 chunk_size: int = 512 * 1024) -> None:
+                 chunk_size: int = 512 * 1024, clock: Clock = WALL) -> None:
         self.path = Path(path)
+        self.clock = clock  # the time base of every message (the flight's ground clock)
         self.flush_interval_s = flush_interval_s
         self._chunk_size = chunk_size
         self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
@@ -105,8 +107,9 @@ class Recorder:
         self._closed = False
         self.error: BaseException | None = None  # set if writing the file failed
         self.failure: str | None = None  # one line: why the file is incomplete
-        self.wall_minus_mono_ns = time.time_ns() - time.monotonic_ns()
-        self.start_mono_ns = time.monotonic_ns()
+        unix_ns = time.time_ns() if clock is WALL else int(round(clock.unix_s() * 1e9))
+        self.wall_minus_mono_ns = unix_ns - clock.monotonic_ns()
+        self.start_mono_ns = clock.monotonic_ns()
         self.messages_written = 0
         self._sinks: list[Sink] = []
         self.sink_errors: list[str] = []
@@ -143,7 +146,7 @@ class Recorder:
 
     def message(self, topic: str, data: dict[str, Any], t_mono_ns: int | None = None) -> None:
         """Log a JSON message on `topic` at `t_mono_ns` (now if None)."""
-        t = time.monotonic_ns() if t_mono_ns is None else t_mono_ns
+        t = self.clock.monotonic_ns() if t_mono_ns is None else t_mono_ns
         self._put(("msg", topic, data, t))
 
     def frame(self, frame: FrameLike) -> None:
@@ -152,11 +155,11 @@ class Recorder:
 
     def log(self, text: str, level: int = schemas.INFO, name: str = "ras-mav",
             t_mono_ns: int | None = None) -> None:
-        t = time.monotonic_ns() if t_mono_ns is None else t_mono_ns
+        t = self.clock.monotonic_ns() if t_mono_ns is None else t_mono_ns
         self._put(("log", text, level, name, t))
 
     def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
-        self._put(("attach", name, bytes(data), media_type, time.monotonic_ns()))
+        self._put(("attach", name, bytes(data), media_type, self.clock.monotonic_ns()))
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
         self._put(("meta", name, {str(k): str(v) for k, v in data.items()}))

@@ -1,0 +1,193 @@
+"""The ground's half of the lockstep protocol (sim/README.md, *Lockstep*), on the reader thread.
+
+Frame by frame: let the flight's threads settle on the LockstepClock, grant the vehicle the
+next frame (COMMAND_LONG MAV_CMD_USER_1, param1 = the vehicle ms to run to), collect every
+datagram until the vehicle's step marker (COMMAND_ACK for 31010, result_param2 = the ms
+reached), then move ground time to the marker's time and deliver the frame's datagrams, in
+order, stamped with it. Before the first marker the pump probes with a grant to time 0 (which
+a lockstep SITL answers with a marker and no step); a vehicle that answers the probe with
+UNSUPPORTED is not in lockstep. A grant without a marker is sent again every RESEND_WALL_S
+(the SITL answers a repeated grant with a marker only); after STALL_WALL_S without one the
+vehicle counts as gone and the clock runs on the wall (so the watchdog sees the link lost).
+Grants and markers are the simulation's clock, not the flight's link: they are neither
+recorded nor delivered to subscribers, nor counted as traffic from the vehicle (the log's
+`lockstep` metadata counts them).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+from ras_mav.errors import LinkError
+from ras_mav.link import _protocol as protocol
+from ras_mav.lockstep import LockstepClock
+
+if TYPE_CHECKING:
+    from ras_mav.link.transport import Link
+
+LOCKSTEP_CMD = 31010  # MAV_CMD_USER_1
+RESEND_WALL_S = 0.5
+STALL_WALL_S = 10.0
+_MSG_COMMAND_LONG = 76
+_MSG_COMMAND_ACK = 77
+_RESULT_ACCEPTED = 0
+
+
+def is_control(raw: bytes) -> bool:
+    """A lockstep grant or marker, from a datagram's raw MAVLink 2 bytes (the relay passes
+    these untouched: they are the simulation's clock, not the link under test)."""
+    if len(raw) < 12 or raw[0] != 0xFD:
+        return False
+    msgid = raw[7] | raw[8] << 8 | raw[9] << 16
+    if msgid == _MSG_COMMAND_LONG:
+        at = 28  # param1-7 (float32) come first in the wire order
+    elif msgid == _MSG_COMMAND_ACK:
+        at = 0
+    else:
+        return False
+    if raw[1] < at + 2:
+        return False
+    return int(raw[10 + at] | raw[11 + at] << 8) == LOCKSTEP_CMD
+
+
+def wait_for_lock(link: Link, timeout_s: float) -> None:
+    """Before flying on a LockstepClock: wait (wall time) for the vehicle's first step
+    marker; LinkError if it refuses lockstep or none comes within timeout_s."""
+    clock = link.clock
+    if not isinstance(clock, LockstepClock) or clock.wait_locked(timeout_s):
+        return
+    why = clock.failure or f"no lockstep step marker from a vehicle within {timeout_s:g} s"
+    raise LinkError(f"{link.url}: {why}")
+
+
+def lockstep_line(clock: LockstepClock) -> str:
+    """One line on how the lockstep went (for the operator)."""
+    return (f"lockstep: {clock.frames} frames of {clock.frame_ms} ms, vehicle time "
+            f"{clock.now_ms / 1000:.2f} s, {clock.resends} grants resent, {clock.state}")
+
+
+def lockstep_metadata(clock: LockstepClock) -> dict[str, str]:
+    """The log's `lockstep` metadata record (the grants and markers are not recorded)."""
+    return {"frame_ms": str(clock.frame_ms), "frames": str(clock.frames),
+            "resends": str(clock.resends), "vehicle_time_s": f"{clock.now_ms / 1000:.3f}",
+            "state": clock.state}
+
+
+def _marker(msg: Any) -> bool:
+    return bool(msg.get_type() == "COMMAND_ACK" and msg.command == LOCKSTEP_CMD)
+
+
+class Pump:
+    """Runs on the Link's reader thread in place of its plain read loop."""
+
+    def __init__(self, link: Link, clock: LockstepClock) -> None:
+        self.link, self.clock = link, clock
+        self._vehicle = (0, 0)  # sysid, compid the grants go to (the marker's sender)
+        self._confirmation = 0
+
+    def run(self) -> None:
+        try:
+            self._run()
+        except (OSError, ValueError) as exc:
+            self.link.read_error = str(exc)
+            self.clock.free_run(f"read error: {exc}")
+            self._free_loop()
+
+    def _run(self) -> None:
+        clock, stop = self.clock, self.link._stop
+        got = self._first_marker()
+        if got is None:
+            return
+        items, t_ms = got
+        clock.lock(t_ms)
+        self._deliver(items)
+        while clock.settle(stop):
+            target = clock.now_ms + clock.frame_ms
+            frame = self._frame(target)
+            if frame is None:
+                if stop.is_set():
+                    return
+                clock.free_run(f"no step marker for {STALL_WALL_S:g} s after a grant")
+                self._free_loop()
+                return
+            items, t_ms = frame
+            clock.advance_to(t_ms)
+            self._deliver(items)
+
+    def _first_marker(self) -> tuple[list[Any], int] | None:
+        """Datagrams until the first step marker (probing once the vehicle is heard)."""
+        items: list[Any] = []
+        heard, last_probe = False, -1e9
+        stop = self.link._stop
+        while not stop.is_set() and not self.clock.closed:
+            if heard and time.monotonic() - last_probe >= RESEND_WALL_S:
+                self._grant(0)
+                last_probe = time.monotonic()
+            for item in self._read(0.05):
+                heard = True
+                items.append(item)
+                if isinstance(item, bytes) or not _marker(item):
+                    continue
+                if item.result != _RESULT_ACCEPTED:
+                    self.clock.fail(f"the vehicle answered the lockstep step with "
+                                    f"{protocol.RESULT_NAMES.get(item.result, item.result)} "
+                                    "(is it a lockstep SITL: `ras-mav sitl --lockstep`?)")
+                    return None
+                h = item.get_header()
+                self._vehicle = (h.srcSystem, h.srcComponent)
+                return items, int(item.result_param2)
+        return None
+
+    def _frame(self, target_ms: int) -> tuple[list[Any], int] | None:
+        """Grant up to target_ms; the frame's datagrams and the marker's time (None: stopped
+        or stalled)."""
+        self._confirmation = 0
+        self._grant(target_ms)
+        items: list[Any] = []
+        start = last = time.monotonic()
+        stop, now_ms = self.link._stop, self.clock.now_ms
+        while not stop.is_set():
+            for item in self._read(RESEND_WALL_S):
+                items.append(item)
+                if (not isinstance(item, bytes) and _marker(item)
+                        and item.result == _RESULT_ACCEPTED and item.result_param2 > now_ms):
+                    return items, int(item.result_param2)
+            wall = time.monotonic()
+            if wall - start >= STALL_WALL_S:
+                return None
+            if wall - last >= RESEND_WALL_S:
+                self.clock.resends += 1
+                self._confirmation += 1
+                self._grant(target_ms)
+                last = wall
+        return None
+
+    def _free_loop(self) -> None:
+        """After a stall: frames of FRAME_MS wall time, datagrams delivered at each end."""
+        clock, stop = self.clock, self.link._stop
+        while clock.settle(stop):
+            end = time.monotonic() + clock.frame_ms / 1000.0
+            items: list[Any] = []
+            while not stop.is_set() and time.monotonic() < end:
+                items += self._read(max(0.0, end - time.monotonic()))
+            clock.advance_to(clock.now_ms + clock.frame_ms)
+            self._deliver(items)
+
+    def _grant(self, until_ms: int) -> None:
+        link = self.link
+        sysid, compid = self._vehicle
+        link.send_control(link._mav.command_long_encode(sysid, compid, LOCKSTEP_CMD,
+                                                self._confirmation % 256, float(until_ms),
+                                                0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+    def _read(self, timeout_s: float) -> list[Any]:
+        """The parsed messages (and unparsed bytes) of the next datagram, [] if none."""
+        data = self.link._read_datagram(timeout_s)
+        return self.link._parse_datagram(data) if data else []
+
+    def _deliver(self, items: list[Any]) -> None:
+        t = self.clock.monotonic_ns()
+        for item in items:
+            if isinstance(item, bytes) or not _marker(item):
+                self.link._deliver_rx(item, t)

@@ -1,0 +1,241 @@
+"""LockstepClock: ground time that advances only as fast as both sides have processed it.
+
+For the lockstep SITL (`ras-mav sitl --lockstep`; the protocol is in sim/README.md,
+*Lockstep*). Ground time is vehicle time: nanoseconds since the vehicle's boot, rate 1, so a
+flight behaves in vehicle time as a wall-clock flight at speed 1 does, at whatever pace the
+CPU allows. The link's reader thread drives the clock (ras_mav/link/lockstep.py): it delivers
+one frame's telemetry at the frame's end time, then `settle()` lets the flight's threads run
+until each of them waits on this clock again, and only then grants the vehicle the next
+frame (FRAME_MS of vehicle time).
+
+The flight's threads are the clock's participants: the thread that made the clock and every
+thread started by `start_thread`. A participant runs only when the driver hands it the turn,
+one at a time, in a fixed order (earliest deadline first, then the order in which the threads
+joined), so the interleaving of the ground's threads, and so every message the ground sends
+and the frame it is sent in, is the same on every run. A wait ends at the first frame at or
+after its deadline, or once its event is set or the thread it joins has ended; a condition
+wait (telemetry) is re-checked at every frame, since frames only arrive at frame ends.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+FRAME_MS = 20  # vehicle ms per grant: the 50 Hz setpoint period, 5 physics ticks at 250 Hz
+_SETTLE_POLL_S = 0.05  # how often the driver looks for participants that ended
+
+
+def _ns(t_s: float) -> int:
+    return int(round(t_s * 1e9))
+
+
+@dataclass(eq=False)
+class _Waiter:
+    """One participant blocked on the clock, and what ends its wait."""
+
+    index: int  # the order its thread joined the clock in
+    since_ns: int
+    deadline_ns: int
+    event: threading.Event | None = None
+    thread: threading.Thread | None = None  # a join
+    any_frame: bool = False  # a condition wait: re-check at the next frame
+    go: threading.Event = field(default_factory=threading.Event)
+
+    def ready(self, now_ns: int, ended: set[threading.Thread]) -> bool:
+        if self.deadline_ns <= now_ns:
+            return True
+        if self.event is not None and self.event.is_set():
+            return True
+        if self.thread is not None and (self.thread in ended or not self.thread.is_alive()):
+            return True
+        return self.any_frame and self.since_ns < now_ns
+
+
+class LockstepClock:
+    """A Clock (ras_mav/clock.py) driven by the lockstep SITL's step markers."""
+
+    def __init__(self, frame_ms: int = FRAME_MS) -> None:
+        if not 1 <= frame_ms <= 1000:
+            raise ValueError(f"lockstep frame must be 1-1000 ms, found {frame_ms}")
+        self.frame_ms = int(frame_ms)
+        self._cv = threading.Condition(threading.Lock())
+        self._t_ns = 0
+        self._unix0_s = time.time()
+        self._order: dict[threading.Thread, int] = {}
+        self._running: set[threading.Thread] = set()
+        self._waiting: dict[threading.Thread, _Waiter] = {}
+        self._ended: set[threading.Thread] = set()
+        self._locked = threading.Event()
+        self.closed = False
+        self.driven = True  # False: free-running on the wall clock (the vehicle went silent)
+        self.state = "waiting for the vehicle's first step marker"
+        self.failure: str | None = None  # why lockstep could not start
+        self.frames = 0
+        self.resends = 0  # grants sent again (no marker within the resend time)
+        me = threading.current_thread()
+        self._order[me] = 0
+        self._running.add(me)
+
+    # -- time ----------------------------------------------------------------------------
+    def monotonic_ns(self) -> int:
+        return self._t_ns
+
+    def monotonic_s(self) -> float:
+        return self._t_ns / 1e9
+
+    def unix_s(self) -> float:
+        """The start's calendar time plus ground time (a log of a speed-1 flight)."""
+        return self._unix0_s + self._t_ns / 1e9
+
+    @property
+    def now_ms(self) -> int:
+        return self._t_ns // 1_000_000
+
+    # -- the Clock's waits (participants) ------------------------------------------------
+    def sleep(self, dt_s: float) -> None:
+        if self.closed:
+            time.sleep(max(0.0, min(dt_s, 0.05)))
+        elif dt_s > 0:
+            self._block(_Waiter(0, 0, self._t_ns + _ns(dt_s)))
+
+    def sleep_until(self, t_s: float) -> None:
+        deadline = _ns(t_s)
+        if not self.closed and deadline > self._t_ns:
+            self._block(_Waiter(0, 0, deadline))
+
+    def wait(self, event: threading.Event, timeout_s: float) -> bool:
+        if self.closed:
+            return event.wait(max(0.0, timeout_s))
+        if not event.is_set() and timeout_s > 0:
+            self._block(_Waiter(0, 0, self._t_ns + _ns(timeout_s), event=event))
+        return event.is_set()
+
+    def wait_cond(self, cond: threading.Condition, timeout_s: float) -> None:
+        if self.closed:
+            cond.wait(max(0.0, timeout_s))
+            return
+        if timeout_s <= 0:
+            return
+        cond.release()  # the driver delivers frames (and notifies) while this thread waits
+        try:
+            self._block(_Waiter(0, 0, self._t_ns + _ns(timeout_s), any_frame=True))
+        finally:
+            cond.acquire()
+
+    def join(self, thread: threading.Thread, timeout_s: float) -> None:
+        if self.closed or thread not in self._order:
+            thread.join(max(0.0, timeout_s))
+        elif thread.is_alive() and thread not in self._ended and timeout_s > 0:
+            self._block(_Waiter(0, 0, self._t_ns + _ns(timeout_s), thread=thread))
+
+    def start_thread(self, target: Callable[[], None], name: str) -> threading.Thread:
+        """A participant: it first runs when the driver gives it the turn (at once if the
+        clock is closed)."""
+        w = _Waiter(0, self._t_ns, self._t_ns)
+        thread = threading.Thread(target=self._member, args=(target, w), name=name, daemon=True)
+        with self._cv:
+            w.index = self._order.setdefault(thread, len(self._order))
+            if self.closed:
+                w.go.set()
+            else:
+                self._waiting[thread] = w
+        thread.start()
+        return thread
+
+    def _member(self, target: Callable[[], None], w: _Waiter) -> None:
+        w.go.wait()
+        me = threading.current_thread()
+        try:
+            target()
+        finally:
+            with self._cv:
+                self._running.discard(me)
+                self._ended.add(me)
+                self._cv.notify_all()
+
+    def _block(self, w: _Waiter) -> None:
+        """Wait (this thread, a participant) until the driver hands it the turn again."""
+        me = threading.current_thread()
+        with self._cv:
+            if self.closed:
+                return
+            w.index = self._order.setdefault(me, len(self._order))
+            w.since_ns = self._t_ns
+            self._running.discard(me)
+            self._waiting[me] = w
+            self._cv.notify_all()
+        try:
+            w.go.wait()
+        except BaseException:  # Ctrl-C in the main thread: it runs again, outside the clock
+            with self._cv:
+                if self._waiting.get(me) is w:
+                    del self._waiting[me]
+                self._running.add(me)
+            raise
+
+    # -- the driver (the link's reader thread) -------------------------------------------
+    def lock(self, t_ms: int) -> None:
+        """The vehicle's first step marker: ground time becomes its time."""
+        with self._cv:
+            self._t_ns = max(self._t_ns, t_ms * 1_000_000)
+            self.state = "lockstep"
+        self._locked.set()
+
+    def fail(self, reason: str) -> None:
+        """Lockstep cannot start (the vehicle refused it)."""
+        self.failure = reason
+        self.state = f"failed: {reason}"
+        self._locked.set()
+
+    def wait_locked(self, timeout_s: float) -> bool:
+        """Wait (wall time; before the flight starts) for the first marker; True if locked."""
+        return self._locked.wait(timeout_s) and self.failure is None
+
+    def free_run(self, reason: str) -> None:
+        """The vehicle stopped answering: from now on frames advance on the wall clock, so
+        that the flight's timeouts (link loss) still fire."""
+        self.driven = False
+        self.state = f"free-running on the wall clock: {reason}"
+
+    def advance_to(self, t_ms: int) -> None:
+        with self._cv:
+            self._t_ns = max(self._t_ns, t_ms * 1_000_000)
+            self.frames += 1
+
+    def settle(self, stop: threading.Event) -> bool:
+        """Hand the turn to every participant whose wait is over, one at a time, until all
+        of them wait on the clock for a later frame; False if stopped first."""
+        with self._cv:
+            while True:
+                while self._running:
+                    if stop.is_set() or self.closed:
+                        return False
+                    if not self._cv.wait(_SETTLE_POLL_S):
+                        self._running = {t for t in self._running if t.is_alive()}
+                if stop.is_set() or self.closed:
+                    return False
+                now, best = self._t_ns, None
+                for thread, w in self._waiting.items():
+                    if w.ready(now, self._ended):
+                        key = (min(w.deadline_ns, now), w.index)
+                        if best is None or key < best[0]:
+                            best = (key, thread, w)
+                if best is None:
+                    return True
+                _, thread, w = best
+                del self._waiting[thread]
+                self._running.add(thread)
+                w.go.set()
+
+    def close(self) -> None:
+        """End lockstep: every waiting participant returns, later waits use the wall."""
+        with self._cv:
+            self.closed = True
+            for w in self._waiting.values():
+                w.go.set()
+            self._waiting.clear()
+            self._cv.notify_all()
+        self._locked.set()
