@@ -9,6 +9,10 @@ direction has its own seeded faults: random loss, bursts of loss (a two-state Gi
 channel in time: bursts start at a mean rate and last an exponentially distributed time),
 duplication, reordering, delay with jitter, and full outages of given length.
 Everything runs on one thread with a time-ordered release queue, on 127.0.0.1 only.
+A lockstep SITL's grants and step markers (link/lockstep.py `is_control`) are the
+simulation's clock, not the link under test: they pass untouched, without a random draw, so
+loss, duplication and reordering stay reproducible in lockstep (faults with times need the
+wall clock: the relay's times are wall seconds).
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from ras_mav.link.lockstep import is_control
 
 UP = "ground_to_vehicle"
 DOWN = "vehicle_to_ground"
@@ -64,6 +70,7 @@ class Counters:
     duplicated: int = 0
     reordered: int = 0
     dropped_no_peer: int = 0  # ground sent before the vehicle was heard from
+    lockstep_passed: int = 0  # lockstep grants / markers forwarded untouched
 
 
 @dataclass
@@ -202,13 +209,23 @@ class Relay:
                 except OSError:
                     continue
                 t_rel = time.monotonic() - self._t0
+                control = is_control(data)
                 if sock is self._vs:
                     self._vehicle = addr
+                    if control:
+                        self.stats.down.received += 1
+                        self.stats.down.lockstep_passed += 1
+                        self._push([(0.0, data)], self._gs, self.ground, self.stats.down)
+                        continue
                     self._push(self._down.decide(data, t_rel), self._gs, self.ground,
                                self.stats.down)
                 elif self._vehicle is None:
                     self.stats.up.received += 1
                     self.stats.up.dropped_no_peer += 1
+                elif control:
+                    self.stats.up.received += 1
+                    self.stats.up.lockstep_passed += 1
+                    self._push([(0.0, data)], self._vs, self._vehicle, self.stats.up)
                 else:
                     self._push(self._up.decide(data, t_rel), self._vs, self._vehicle,
                                self.stats.up)

@@ -288,21 +288,30 @@ def test_progress_bar_on_a_terminal_and_plain_lines_otherwise():
     assert "\r" not in plain.getvalue()
 
 
-def test_lockstep_is_carried_but_not_yet_available(tmp_path):
-    """`lockstep = true` is accepted with a note and flies on the wall clock (item 5 later);
-    the clock is part of the case id."""
+def test_fly_mode_defaults_to_lockstep_and_the_clock_is_in_the_case_id(tmp_path):
+    """Fly cases run on the lockstep SITL unless `lockstep = false` (then the wall clock at
+    `speed`); a fault with times flies on the wall clock, with a note; the clock is part of
+    the case id."""
     body = f"""
 [campaign]
 mode = "fly"
 missions = ["{(MISSIONS / 'paper.toml').as_posix()}"]
-lockstep = {{}}
+{{}}
 [campaign.starts]
 list = [[0.5, 0.0, 0.5, 0.0]]
+[[campaign.faults]]
+name = "direct"
+relay = []
+[[campaign.faults]]
+name = "late"
+relay = ["down:delay_s=0.05"]
 """
-    on = load_spec(write_spec(tmp_path, body.format("true"), "on.toml"))
-    off = load_spec(write_spec(tmp_path, body.format("false"), "off.toml"))
-    assert on.lockstep_requested and any("not yet available" in n for n in on.notes)
-    assert not off.notes
-    (case,) = expand(on)
-    assert not case.lockstep and case.clock == "wall x10"
-    assert case.case_id == expand(off)[0].case_id
+    on = load_spec(write_spec(tmp_path, body.format(""), "on.toml"))
+    off = load_spec(write_spec(tmp_path, body.format("lockstep = false"), "off.toml"))
+    assert on.lockstep and not off.lockstep and not off.notes
+    assert len(on.notes) == 1 and "'late'" in on.notes[0] and "wall clock" in on.notes[0]
+    direct, late = expand(on)
+    assert direct.lockstep and direct.clock == "lockstep"
+    assert not late.lockstep and late.clock == "wall x10"
+    assert [c.clock for c in expand(off)] == ["wall x10", "wall x10"]
+    assert direct.case_id != expand(off)[0].case_id and late.case_id == expand(off)[1].case_id

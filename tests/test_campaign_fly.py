@@ -1,5 +1,6 @@
-"""Fly mode: short wall-clock SITL flights (speed 10), each on its own SITL and ports, judged
-by the SITL's truth CSV; logs kept per --keep-logs; air seeds turn the wind; relay faults."""
+"""Fly mode: short SITL flights (lockstep by default, wall clock at speed 10 with
+`lockstep = false`), each on its own SITL and ports, judged by the SITL's truth CSV; logs
+kept per --keep-logs; air seeds turn the wind; relay faults (in lockstep too)."""
 
 from __future__ import annotations
 
@@ -38,6 +39,7 @@ name = "fly2"
 mode = "fly"
 missions = ["{PAPER}"]
 planners = ["route-lp"]
+lockstep = false
 [campaign.starts]
 list = [[0.5, 0.0, 0.5, 0.0], [2.5, 0.0, 2.5, 0.0]]
 """)
@@ -101,6 +103,7 @@ relay = ["both:loss=0.1"]
     assert (rows[1]["wind_n_mps2"], rows[1]["wind_e_mps2"]) == (-0.1, -0.05)  # turned 180°
     for row in rows:
         assert row["fault"] == "loss10" and row["log_path"] is None
+        assert row["clock"] == "lockstep"
         assert row["truth_min_clearance_m"] is not None and row["fly_exit"] is not None
         assert row["link_lost"] is None or row["link_lost"] >= 0
     assert not (out / "logs").exists() or not any((out / "logs").iterdir())

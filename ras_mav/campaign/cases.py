@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ras_mav.campaign.flight import timeless
 from ras_mav.campaign.spec import NO_FAULT, AirLevel, CampaignSpec, FaultLevel, Starts
 from ras_mav.mission import Mission
 from ras_mav.model import Box
@@ -32,8 +33,8 @@ class Case:
     air: AirLevel | None  # None in plan mode
     seed: int  # the air seed (SITL disturbances, wind direction); 0 in plan mode
     fault: FaultLevel
-    speed: float  # fly mode: the SITL's speed factor (wall clock)
-    lockstep: bool = False
+    speed: float  # fly mode: the SITL's speed factor (wall clock; unused in lockstep)
+    lockstep: bool = False  # fly mode: on the lockstep SITL
 
     @property
     def wind_ne_mps2(self) -> tuple[float, float]:
@@ -92,14 +93,15 @@ def _case(spec: CampaignSpec, mission: Mission, written: str, digest: str, plann
           start: tuple[float, float, float, float], repeat: int, air: AirLevel | None,
           seed: int, fault: FaultLevel) -> Case:
     pseed = mission.planner.seed + repeat
+    lockstep = spec.mode == "fly" and spec.lockstep and timeless(fault.relay)
     params: dict[str, object] = {
         "mode": spec.mode, "mission": mission.name, "mission_sha": digest, "planner": planner,
         "planner_seed": pseed, "start": [repr(v) for v in start]}
     if spec.mode == "fly":
         assert air is not None
         params.update(air=repr(air), seed=seed, fault=list(fault.relay),
-                      clock="lockstep" if spec.lockstep else f"wall x{spec.speed!r}")
+                      clock="lockstep" if lockstep else f"wall x{spec.speed!r}")
     return Case(case_id=case_id(params), mode=spec.mode, mission=mission.name,
                 mission_file=written, mission_text=mission.text, planner=planner,
                 planner_seed=pseed, repeat=repeat, start=start, air=air, seed=seed, fault=fault,
-                speed=spec.speed, lockstep=spec.lockstep)
+                speed=spec.speed, lockstep=lockstep)

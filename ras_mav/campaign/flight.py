@@ -1,11 +1,13 @@
 """The campaign's one door to the flight stack: fly(request) -> FlightOutcome.
 
-Everything a fly case needs from the flight stack goes through this module, so that the
-lockstep SITL (issue 12, item 5) plugs in here alone: `FlightRequest.lockstep` is carried
-from the spec through the case, and `_clock()` is where a lockstep clock would be chosen for
-both the SITL (its argv) and the executive (its injected clock). Until that exists, every
-flight runs on the wall clock at `speed` (10 in the suite): the SITL and the executive are
-both told the speed factor, as `ras-mav fly --sitl --speed S` does.
+Everything a fly case needs from the flight stack goes through this module. `_clock()`
+chooses the pace for both sides: with `FlightRequest.lockstep` (the campaign's default) the
+SITL runs `--lockstep` and the executive, its recorder and its link run on a LockstepClock
+(ground time = vehicle time, speed factor 1), so the flight runs as fast as the CPU allows
+and the same case and seed give the same truth, bit for bit; otherwise both run on the wall
+clock at `speed`, as `ras-mav fly --sitl --speed S` does. A relay between them passes the
+lockstep's grants and markers untouched; faults with times (delay, jitter, bursts, outages)
+need the wall clock (`timeless`), and the campaign flies such cases so.
 
 Per flight: a fresh `python -m sim` (SitlProcess) at the plan's start on the ground, with the
 case's air and its truth CSV, sending to a free UDP port (or to a relay's port, which forwards
@@ -22,11 +24,14 @@ import signal
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ras_mav.clock import WALL, Clock
 from ras_mav.errors import LinkError
+from ras_mav.lockstep import LockstepClock
 from ras_mav.mission import Mission
 from ras_mav.plan import Plan
 
 _TAKEOFF_ALLOWANCE_S = 40.0  # vehicle seconds for takeoff, going to the start, landing
+LOCK_TIMEOUT_S = 10.0  # wall seconds for the lockstep SITL's first step marker
 
 
 @dataclass(frozen=True)
@@ -47,8 +52,8 @@ class FlightRequest:
     plan: Plan
     air: AirSample
     relay_faults: tuple[str, ...]  # `ras-mav relay --fault` items, vehicle seconds
-    speed: float  # wall-clock speed factor
-    lockstep: bool  # not yet available: must be False
+    speed: float  # wall-clock speed factor (unused in lockstep)
+    lockstep: bool  # on the lockstep SITL (needs timeless relay faults)
     log: Path
     truth_csv: Path
     pidfile: Path
@@ -65,28 +70,41 @@ class FlightOutcome:
     sitl_exit: int | None
 
 
-def _clock(req: FlightRequest) -> tuple[float, tuple[str, ...]]:
-    """(the executive's speed factor, extra SITL argv). The lockstep plug point."""
+def timeless(relay: tuple[str, ...] | list[str]) -> bool:
+    """Relay faults that hold in lockstep: loss, duplication, reordering (no times)."""
+    if not relay:
+        return True
+    from ras_mav.cli.relay import parse_faults
+
+    return not any(f.delay_s or f.jitter_s or f.burst_rate_hz or f.outages
+                   for f in parse_faults(list(relay)))
+
+
+def _clock(req: FlightRequest) -> tuple[float, Clock]:
+    """(the executive's speed factor, the ground's clock) for the request's pace."""
     if req.lockstep:
-        raise NotImplementedError("lockstep SITL is not yet available")
-    return req.speed, ()
+        if not timeless(req.relay_faults):
+            raise ValueError("lockstep flights take relay faults without times only")
+        return 1.0, LockstepClock()
+    return req.speed, WALL
 
 
 def fly(req: FlightRequest) -> FlightOutcome:
     from ras_mav.executive import fly as fly_plan
+    from ras_mav.link.lockstep import lockstep_metadata, wait_for_lock
     from ras_mav.link.transport import open_link
     from ras_mav.record import Recorder
     from ras_mav.relay import Relay
     from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
 
-    speed, clock_args = _clock(req)
+    speed, clock = _clock(req)
     m = req.mission
     n, e, _ = m.frame.to_ned(req.plan.x0[[0, 2]])
     a = req.air
     options = SitlOptions(speed=speed, start_ned_m=(float(n), float(e), 0.0), seed=a.seed,
                           wind_ne_mps2=a.wind_ne_mps2, gust_mps2=a.gust_mps2,
                           noise_pos_m=a.noise_pos_m, noise_vel_mps=a.noise_vel_mps,
-                          lag_s=a.lag_s)
+                          lag_s=a.lag_s, lockstep=req.lockstep)
     cap_s = 30.0 + 3.0 * (req.plan.duration_s + m.flight.stay_s + _TAKEOFF_ALLOWANCE_S) / speed
     gcs = free_udp_port()
     relay = None
@@ -94,18 +112,21 @@ def fly(req: FlightRequest) -> FlightOutcome:
         up, down = _faults(req.relay_faults, speed)
         relay = Relay(("127.0.0.1", gcs), up, down, seed=a.seed).start()
     sitl = SitlProcess(options, relay.vehicle_port if relay else gcs, req.truth_csv,
-                       extra_args=("--duration", f"{cap_s:.0f}", *clock_args))
+                       extra_args=("--duration", f"{cap_s:.0f}"))
     link_error = ""
     try:
         sitl.start()
         assert sitl.proc is not None
         req.pidfile.write_text(f"{sitl.proc.pid}\n")
-        rec = Recorder(req.log).start()
+        rec = Recorder(req.log, clock=clock).start()
         try:
             rec.metadata("sitl", options.to_metadata())
-            link = open_link(f"udpin:127.0.0.1:{gcs}", tap=rec.frame)
+            link = open_link(f"udpin:127.0.0.1:{gcs}", tap=rec.frame, clock=clock)
             try:
+                wait_for_lock(link, LOCK_TIMEOUT_S)
                 result = fly_plan(m, req.plan, link, rec, speed=speed)
+                if isinstance(clock, LockstepClock):
+                    rec.metadata("lockstep", lockstep_metadata(clock))
             finally:
                 link.close()
         finally:

@@ -6,8 +6,9 @@
     missions = ["../paper.toml"]   # relative to the spec file, then to the working directory
     planners = ["route-lp"]        # default: each mission's own planner
     repeats = 1                    # planner seeds per case (mission seed + 0 .. repeats-1)
-    speed = 10.0                   # fly mode: the SITL's wall-clock speed factor
-    lockstep = false               # fly mode: lockstep SITL (not yet available: wall clock)
+    lockstep = true                # fly mode: lockstep SITL (the default; reproducible, fast)
+    speed = 10.0                   # fly mode, lockstep = false (or faults with times): the
+                                   # SITL's wall-clock speed factor
     [campaign.starts]              # exactly one of grid / random / list
     grid = [20, 20]                # cell centres ((i + 0.5) W / nx, (j + 0.5) H / ny), at rest
     # random = 500, seed = 1, speed_max = 1.0   (positions uniform, velocities in [-v, v]²)
@@ -108,13 +109,8 @@ class CampaignSpec:
     air: tuple[AirLevel, ...] = (CALM,)
     faults: tuple[FaultLevel, ...] = (NO_FAULT,)
     speed: float = DEFAULT_SPEED
-    lockstep_requested: bool = False
+    lockstep: bool = True  # fly cases on the lockstep SITL (those with timed faults: wall)
     notes: tuple[str, ...] = field(default=())
-
-    @property
-    def lockstep(self) -> bool:
-        """What fly cases use: lockstep is not yet available, so always the wall clock."""
-        return False
 
 
 def load_spec(path: str | Path) -> CampaignSpec:
@@ -154,12 +150,9 @@ def parse_spec(data: dict[str, Any], path: Path) -> CampaignSpec:
     repeats = r.integer(c, "repeats", "campaign.repeats", 1, minimum=1)
     speed = r.number(c, "speed", "campaign.speed", DEFAULT_SPEED)
     r.expect(speed > 0, "campaign.speed", "a speed factor > 0", speed)
-    lockstep = c.get("lockstep", False)
+    lockstep = c.get("lockstep", True)
     r.expect(isinstance(lockstep, bool), "campaign.lockstep", "true or false", lockstep)
     notes = []
-    if lockstep and mode == "fly":
-        notes.append(f"lockstep SITL is not yet available: flying on the wall clock at speed "
-                     f"{speed:g}")
     air = tuple(_air(r, item, f"campaign.air[{i}]")
                 for i, item in enumerate(r.tables(c, "air", "campaign.air"))) or (CALM,)
     faults = tuple(_fault(r, item, f"campaign.faults[{i}]")
@@ -169,10 +162,18 @@ def parse_spec(data: dict[str, Any], path: Path) -> CampaignSpec:
         names = [lv.name for lv in levels]
         dup = next((n for n in names if names.count(n) > 1), None)
         r.expect(dup is None, f"campaign.{what}", "levels with distinct names", dup)
+    if lockstep and mode == "fly":
+        from ras_mav.campaign.flight import timeless
+
+        for fault in faults:
+            if not timeless(fault.relay):
+                notes.append(f"fault {fault.name!r} has times (delay, jitter, bursts or "
+                             f"outages), which a wall-clock relay cannot apply in lockstep: "
+                             f"its cases fly on the wall clock at speed {speed:g}")
     return CampaignSpec(name=name, mode=mode, path=path, missions=missions,
                         planners=tuple(planners), repeats=repeats,
                         starts=_starts(r, c.get("starts")), air=air, faults=faults, speed=speed,
-                        lockstep_requested=lockstep, notes=tuple(notes))
+                        lockstep=lockstep, notes=tuple(notes))
 
 
 def resolve_mission_path(spec_path: Path, written: str) -> Path | None:
