@@ -75,6 +75,8 @@ class LockstepClock:
         self.failure: str | None = None  # why lockstep could not start
         self.frames = 0
         self.resends = 0  # grants sent again (no marker within the resend time)
+        self.wall_ground_s = 0.0  # wall time the ground's threads took (settling)
+        self.wall_vehicle_s = 0.0  # wall time from a grant to its marker
         me = threading.current_thread()
         self._order[me] = 0
         self._running.add(me)

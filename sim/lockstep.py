@@ -14,6 +14,7 @@ time, so that a ground that opens its port late still finds it.
 from __future__ import annotations
 
 import select
+import socket
 import time
 from typing import TYPE_CHECKING
 
@@ -47,6 +48,7 @@ class LockstepLoop:
         self.granted = False  # a grant has come (keepalive markers stop)
         self.grants = 0
         self._last_marker_wall = 0.0
+        self._wake_r, self._wake_w = socket.socketpair()  # stop() ends the wait at once
 
     @property
     def now_ms(self) -> int:
@@ -57,19 +59,33 @@ class LockstepLoop:
         with srv._lock:
             srv._send_due()  # time 0: the first heartbeat and telemetry
             self._marker(None)
+        try:
+            self._serve(stop_wall)
+        finally:
+            self._wake_r.close()
+            self._wake_w.close()
+
+    def _serve(self, stop_wall: float | None) -> None:
+        srv = self.srv
         while not srv._stop.is_set():
             if stop_wall is not None and time.monotonic() >= stop_wall:
                 return
             try:
-                ready, _, _ = select.select([srv._sock], [], [], KEEPALIVE_WALL_S)
+                ready, _, _ = select.select([srv._sock, self._wake_r], [], [], KEEPALIVE_WALL_S)
             except (OSError, ValueError):
                 return
-            if ready:
+            if srv._sock in ready:
                 srv._drain()
             with srv._lock:
                 srv._periodic()
             if not self.granted and time.monotonic() - self._last_marker_wall >= KEEPALIVE_WALL_S:
                 self._marker(None)
+
+    def wake(self) -> None:
+        try:
+            self._wake_w.send(b"x")
+        except OSError:
+            pass
 
     def grant(self, msg: mav2.MAVLink_command_long_message, addr: tuple[str, int]) -> None:
         """A grant from `addr` (rx, the server's lock held): step, then the marker."""

@@ -213,6 +213,8 @@ class SitlServer:
     def stop(self, timeout_s: float = 5.0) -> None:
         """Stop the loop, close the socket and the truth file. Idempotent."""
         self._stop.set()
+        if self.lockstep is not None:
+            self.lockstep.wake()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout_s)
         self._thread = None

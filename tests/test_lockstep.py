@@ -5,6 +5,7 @@ with a wall-clock flight at speed 2 within the replay tolerance (on the SITL's t
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import threading
 import time
@@ -18,10 +19,14 @@ from ras_mav.analyze.replay import REPLAY_TOL_M
 from ras_mav.analyze.spec import recorded_window
 from ras_mav.campaign.flight import AirSample, FlightRequest, fly, timeless
 from ras_mav.campaign.truth import read_truth
-from ras_mav.link.lockstep import LOCKSTEP_CMD, is_control
+from ras_mav.executive import fly as fly_plan
+from ras_mav.link import lockstep as lockstep_link
+from ras_mav.link.lockstep import LOCKSTEP_CMD, is_control, wait_for_lock
+from ras_mav.link.transport import open_link
 from ras_mav.lockstep import LockstepClock
 from ras_mav.mission import load_mission
 from ras_mav.planning import solve_mission
+from ras_mav.record import Recorder
 from ras_mav.record.reader import open_flight
 from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
 from sim import SitlConfig, SitlServer
@@ -246,3 +251,37 @@ def test_fly_sitl_lockstep_and_its_errors(tmp_path):
                     timeout=60)
     assert r.returncode == 2, r.stdout + r.stderr
     assert "lockstep" in r.stderr and "UNSUPPORTED" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_a_vehicle_that_stops_answering_ends_the_flight_as_link_lost(tmp_path, monkeypatch):
+    """No marker after a grant (the SITL was killed): the clock free-runs on the wall, so the
+    watchdog sees the link lost and the flight ends, in bounded time."""
+    monkeypatch.setattr(lockstep_link, "STALL_WALL_S", 1.0)
+    m = load_mission(PAPER)
+    plan = solve_mission(m).plan
+    port = free_udp_port()
+    opts = SitlOptions.for_mission(m, 1.0)
+    opts.lockstep = True
+    with SitlProcess(opts, port) as sitl:
+        clock = LockstepClock()
+        rec = Recorder(tmp_path / "f.mcap", clock=clock).start()
+        link = open_link(f"udpin:127.0.0.1:{port}", tap=rec.frame, clock=clock)
+
+        def kill_when_armed() -> None:
+            if sitl.wait_event("armed", 60.0) is not None:
+                sitl.stop(signal.SIGKILL)
+
+        killer = threading.Thread(target=kill_when_armed, daemon=True)
+        killer.start()
+        try:
+            wait_for_lock(link, 10.0)
+            start = time.monotonic()
+            result = fly_plan(m, plan, link, rec, speed=1.0)
+            took_s = time.monotonic() - start
+        finally:
+            link.close()
+            rec.close()
+        killer.join(5)
+    assert not result.ok and result.reason.startswith("link lost"), result.reason
+    assert clock.state.startswith("free-running on the wall clock: no step marker")
+    assert took_s < 30

@@ -1,14 +1,17 @@
 """Campaign throughput: plan cases/s on the pool (1, 2 workers) and on a local Dask cluster
-of 2 workers, fly flights/min (1, 2 workers, wall clock x10), peak memory per worker, and
-how the cost grows with the number of cases.
+of 2 workers, fly flights/min (1, 2 workers; lockstep and wall clock x10), CPU seconds per
+flight, peak memory per worker, and how the cost grows with the number of cases.
 
     python tools/bench_campaign.py                 # Markdown table
     python tools/bench_campaign.py --quick --json  # fewer cases
+    python tools/bench_campaign.py --fly-only      # the fly rows only
 
 Each run is `ras-mav campaign` as a user runs it (a subprocess); its own summary gives the
 campaign's wall time (from the spec's expansion to the last row, workers' start included).
 Peak memory is the largest VmHWM of the pool's worker processes (children of its
-forkserver), sampled every 0.2 s. Ratios are against the 1-worker pool of the same run.
+forkserver), sampled every 0.2 s. "CPU s per case" is every process of the run (the
+campaign, its workers, their SITLs: this process's children's rusage) over the cases, so it
+includes the campaign's own start. Ratios are against the 1-worker pool of the same run.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import signal
 import socket
 import statistics
@@ -74,6 +78,7 @@ def _cpu_s(pid: int) -> float:
 def run(spec: Path, out: Path, *args: str) -> dict:
     """One campaign; its summary plus the peak worker memory (MB) and the workers' CPU
     seconds (user + system, last sample before each worker ended)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     proc = subprocess.Popen([sys.executable, "-m", "ras_mav", "campaign", str(spec), "--out",
                              str(out), "--json", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
@@ -85,7 +90,10 @@ def run(spec: Path, out: Path, *args: str) -> dict:
             cpu[w] = max(cpu.get(w, 0.0), _cpu_s(w))
         time.sleep(0.2)
     out_text = proc.stdout.read() if proc.stdout else ""
+    proc.wait()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     summary = json.loads(out_text[out_text.index("{"):])
+    summary["all_cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     summary["peak_worker_mb"] = max(peak.values(), default=float("nan"))
     summary["worker_cpu_s"] = sum(cpu.values()) if cpu else float("nan")
     return summary
@@ -131,15 +139,35 @@ def median_of(n: int, fn) -> dict:
     return runs[len(runs) // 2]
 
 
+def _fly_rows(tmp: Path, flights: int, measure) -> dict[str, float]:
+    """Fly flights/min, wall clock x10 and lockstep, 1 and 2 workers; their ratios."""
+    starts = ", ".join(f"[{0.5 + (i % 4) * 0.5}, 0.0, {0.5 + (i // 4) * 2.0}, 0.0]"
+                       for i in range(flights))
+    body = f'mode = "fly"\n{{}}\n[campaign.starts]\nlist = [{starts}]\n'
+    wall = _spec(tmp, "fly-wall", body.format("lockstep = false\nspeed = 10.0"))
+    lock = _spec(tmp, "fly-lockstep", body.format("lockstep = true"))
+    rate = {}
+    for name, spec in (("x10", wall), ("lockstep", lock)):
+        for n in (1, 2):
+            label = f"fly {name}, pool {n} worker{'s' if n > 1 else ''}"
+            rate[name, n] = measure(label, spec, "flights/min", "--workers", str(n),
+                                    "--keep-logs", "none")["rate"]
+    return {"lockstep / x10 (fly, 1 worker)": rate["lockstep", 1] / rate["x10", 1],
+            "lockstep / x10 (fly, 2 workers)": rate["lockstep", 2] / rate["x10", 2],
+            "pool 2 / 1 (fly x10)": rate["x10", 2] / rate["x10", 1],
+            "pool 2 / 1 (fly lockstep)": rate["lockstep", 2] / rate["lockstep", 1]}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer cases and flights")
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement (median)")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--fly-only", action="store_true", help="only the fly rows")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="ras-mav-bench-campaign-"))
     n_grid = 12 if args.quick else 20
-    flights = 2 if args.quick else 4
+    flights = 4 if args.quick else 8
     grid = _spec(tmp, "grid", f"[campaign.starts]\ngrid = [{n_grid}, {n_grid}]\n")
     rows: list[dict] = []
 
@@ -152,53 +180,53 @@ def main(argv: list[str] | None = None) -> int:
         row = {"run": label, "cases": s["ran"], "wall_s": s["wall_s"], unit: rate,
                "rate": rate, "unit": unit, "peak_worker_mb": s["peak_worker_mb"],
                "cpu_ms_per_case": 1e3 * s["worker_cpu_s"] / max(1, s["ran"]),
+               "all_cpu_s_per_case": s["all_cpu_s"] / max(1, s["ran"]),
                "passed": s["passed"], "statuses": s["statuses"]}
         rows.append(row)
         print(f"{label}: {s['ran']} in {s['wall_s']:.1f} s = {rate:.1f} {unit}",
               file=sys.stderr)
         return row
 
-    p1 = measure("plan, pool 1 worker", grid, "cases/s", "--workers", "1")
-    p2 = measure("plan, pool 2 workers", grid, "cases/s", "--workers", "2")
-    cluster = Cluster()
-    try:
-        d2 = measure("plan, Dask 2 workers", grid, "cases/s", "--scheduler", cluster.address)
-    finally:
-        cluster.close()
-    growth = []
-    for n in ((100, 400) if args.quick else (100, 400, 1600)):
-        spec = _spec(tmp, f"random{n}", f"[campaign.starts]\nrandom = {n}\nseed = 1\n")
-        growth.append(measure(f"plan, pool 2 workers, {n} random starts", spec, "cases/s",
-                              "--workers", "2"))
-    starts = ", ".join(f"[{0.5 + 0.5 * i}, 0.0, 0.5, 0.0]" for i in range(flights))
-    fly = _spec(tmp, "fly", f'mode = "fly"\n[campaign.starts]\nlist = [{starts}]\n')
-    f1 = measure("fly x10, pool 1 worker", fly, "flights/min", "--workers", "1",
-                 "--keep-logs", "none")
-    f2 = measure("fly x10, pool 2 workers", fly, "flights/min", "--workers", "2",
-                 "--keep-logs", "none")
-    ratios = {"pool 2 / 1 (plan)": p2["rate"] / p1["rate"],
-              "Dask 2 / pool 2 (plan)": d2["rate"] / p2["rate"],
-              "pool 2 / 1 (fly)": f2["rate"] / f1["rate"]}
-    per_case = [g["wall_s"] / g["cases"] for g in growth]
-    ratios.update({f"time per case, {g['cases']} vs {growth[0]['cases']} cases":
-                   t / per_case[0] for g, t in zip(growth, per_case, strict=True)})
+    ratios: dict[str, float] = {}
+    per_case: list[float] = []
+    if not args.fly_only:
+        p1 = measure("plan, pool 1 worker", grid, "cases/s", "--workers", "1")
+        p2 = measure("plan, pool 2 workers", grid, "cases/s", "--workers", "2")
+        cluster = Cluster()
+        try:
+            d2 = measure("plan, Dask 2 workers", grid, "cases/s", "--scheduler",
+                         cluster.address)
+        finally:
+            cluster.close()
+        growth = []
+        for n in ((100, 400) if args.quick else (100, 400, 1600)):
+            spec = _spec(tmp, f"random{n}", f"[campaign.starts]\nrandom = {n}\nseed = 1\n")
+            growth.append(measure(f"plan, pool 2 workers, {n} random starts", spec,
+                                  "cases/s", "--workers", "2"))
+        ratios.update({"pool 2 / 1 (plan)": p2["rate"] / p1["rate"],
+                       "Dask 2 / pool 2 (plan)": d2["rate"] / p2["rate"]})
+        per_case = [g["wall_s"] / g["cases"] for g in growth]
+        ratios.update({f"time per case, {g['cases']} vs {growth[0]['cases']} cases":
+                       t / per_case[0] for g, t in zip(growth, per_case, strict=True)})
+    ratios.update(_fly_rows(tmp, flights, measure))
     if args.json:
         print(json.dumps({"rows": rows, "ratios": ratios}, indent=1))
         return 0
     print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores)\n")
-    print("| run | cases | wall s | rate | worker CPU ms per case | peak worker MB | passed | "
-          "statuses |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| run | cases | wall s | rate | worker CPU ms per case | all CPU s per case | "
+          "peak worker MB | passed | statuses |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         st = ", ".join(f"{k} {v}" for k, v in r["statuses"].items())
         print(f"| {r['run']} | {r['cases']} | {r['wall_s']:.1f} | {r['rate']:.1f} {r['unit']} "
-              f"| {r['cpu_ms_per_case']:.0f} | {r['peak_worker_mb']:.0f} | {r['passed']} "
-              f"| {st} |")
+              f"| {r['cpu_ms_per_case']:.0f} | {r['all_cpu_s_per_case']:.2f} "
+              f"| {r['peak_worker_mb']:.0f} | {r['passed']} | {st} |")
     print()
     for k, v in ratios.items():
         print(f"- {k}: {v:.2f}")
-    print(f"- median wall s per plan case over the growth runs: "
-          f"{statistics.median(per_case) * 1e3:.1f} ms")
+    if per_case:
+        print(f"- median wall s per plan case over the growth runs: "
+              f"{statistics.median(per_case) * 1e3:.1f} ms")
     return 0
 
 

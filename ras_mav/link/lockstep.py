@@ -64,7 +64,9 @@ def wait_for_lock(link: Link, timeout_s: float) -> None:
 def lockstep_line(clock: LockstepClock) -> str:
     """One line on how the lockstep went (for the operator)."""
     return (f"lockstep: {clock.frames} frames of {clock.frame_ms} ms, vehicle time "
-            f"{clock.now_ms / 1000:.2f} s, {clock.resends} grants resent, {clock.state}")
+            f"{clock.now_ms / 1000:.2f} s in {clock.wall_ground_s:.2f} s of ground work and "
+            f"{clock.wall_vehicle_s:.2f} s waiting for the vehicle (wall), "
+            f"{clock.resends} grants resent, {clock.state}")
 
 
 def lockstep_metadata(clock: LockstepClock) -> dict[str, str]:
@@ -102,9 +104,15 @@ class Pump:
         items, t_ms = got
         clock.lock(t_ms)
         self._deliver(items)
-        while clock.settle(stop):
+        while True:
+            t0 = time.monotonic()
+            if not clock.settle(stop):
+                return
+            t1 = time.monotonic()
             target = clock.now_ms + clock.frame_ms
             frame = self._frame(target)
+            clock.wall_ground_s += t1 - t0
+            clock.wall_vehicle_s += time.monotonic() - t1
             if frame is None:
                 if stop.is_set():
                     return
