@@ -9,9 +9,10 @@ flight, peak memory per worker, and how the cost grows with the number of cases.
 Each run is `ras-mav campaign` as a user runs it (a subprocess); its own summary gives the
 campaign's wall time (from the spec's expansion to the last row, workers' start included).
 Peak memory is the largest VmHWM of the pool's worker processes (children of its
-forkserver), sampled every 0.2 s. "CPU s per case" is every process of the run (the
-campaign, its workers, their SITLs: this process's children's rusage) over the cases, so it
-includes the campaign's own start. Ratios are against the 1-worker pool of the same run.
+forkserver), sampled every 0.2 s; a worker's CPU counts its own and that of the SITL
+processes it has reaped (/proc stat utime + stime + cutime + cstime), so in fly mode it is
+what a flight costs, planning, SITL and analysis included. Ratios are against the
+1-worker pool of the same run.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import signal
 import socket
 import statistics
@@ -70,7 +70,7 @@ def _hwm_mb(pid: int) -> float:
 def _cpu_s(pid: int) -> float:
     try:
         f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+        return sum(int(x) for x in f[11:15]) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return 0.0
 
@@ -78,7 +78,6 @@ def _cpu_s(pid: int) -> float:
 def run(spec: Path, out: Path, *args: str) -> dict:
     """One campaign; its summary plus the peak worker memory (MB) and the workers' CPU
     seconds (user + system, last sample before each worker ended)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     proc = subprocess.Popen([sys.executable, "-m", "ras_mav", "campaign", str(spec), "--out",
                              str(out), "--json", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
@@ -90,10 +89,7 @@ def run(spec: Path, out: Path, *args: str) -> dict:
             cpu[w] = max(cpu.get(w, 0.0), _cpu_s(w))
         time.sleep(0.2)
     out_text = proc.stdout.read() if proc.stdout else ""
-    proc.wait()
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     summary = json.loads(out_text[out_text.index("{"):])
-    summary["all_cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     summary["peak_worker_mb"] = max(peak.values(), default=float("nan"))
     summary["worker_cpu_s"] = sum(cpu.values()) if cpu else float("nan")
     return summary
@@ -180,7 +176,6 @@ def main(argv: list[str] | None = None) -> int:
         row = {"run": label, "cases": s["ran"], "wall_s": s["wall_s"], unit: rate,
                "rate": rate, "unit": unit, "peak_worker_mb": s["peak_worker_mb"],
                "cpu_ms_per_case": 1e3 * s["worker_cpu_s"] / max(1, s["ran"]),
-               "all_cpu_s_per_case": s["all_cpu_s"] / max(1, s["ran"]),
                "passed": s["passed"], "statuses": s["statuses"]}
         rows.append(row)
         print(f"{label}: {s['ran']} in {s['wall_s']:.1f} s = {rate:.1f} {unit}",
@@ -213,14 +208,14 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"rows": rows, "ratios": ratios}, indent=1))
         return 0
     print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores)\n")
-    print("| run | cases | wall s | rate | worker CPU ms per case | all CPU s per case | "
+    print("| run | cases | wall s | rate | worker CPU ms per case (with its SITLs) | "
           "peak worker MB | passed | statuses |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         st = ", ".join(f"{k} {v}" for k, v in r["statuses"].items())
         print(f"| {r['run']} | {r['cases']} | {r['wall_s']:.1f} | {r['rate']:.1f} {r['unit']} "
-              f"| {r['cpu_ms_per_case']:.0f} | {r['all_cpu_s_per_case']:.2f} "
-              f"| {r['peak_worker_mb']:.0f} | {r['passed']} | {st} |")
+              f"| {r['cpu_ms_per_case']:.0f} | {r['peak_worker_mb']:.0f} | {r['passed']} "
+              f"| {st} |")
     print()
     for k, v in ratios.items():
         print(f"- {k}: {v:.2f}")

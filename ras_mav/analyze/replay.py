@@ -126,13 +126,15 @@ def _log_setpoint(rec: Recorder, src: FlightLog, k: int, t_mono_ns: int, tx_inde
 def sitl_options_of(log: FlightLog, speed: float = 1.0) -> SitlOptions:
     """The SITL a log was flown on: its `sitl` metadata, else `fly --sitl`'s convention
     (on the ground at the mission's start, the mission's disturbances and seed, the speed
-    factor fitted from the log's clocks), times `speed`."""
+    factor fitted from the log's clocks), times `speed`. A lockstep flight (speed 1 in
+    vehicle time) is replayed on a wall-clock SITL: the replay re-sends on the wall."""
     opts = SitlOptions.from_metadata(log.metadata.get("sitl", {}))
     if opts is None:
         autopilot = log.metadata.get("vehicle", {}).get("autopilot", "px4")
         rate = timing_of(log, track_of(log)).clock.rate
         opts = SitlOptions.for_mission(mission_of(log), round(rate, 2), autopilot)
     opts.speed *= speed
+    opts.lockstep = False
     return opts
 
 
