@@ -2,6 +2,9 @@
 geometry cache changes nothing but the time, infeasible starts carry their reason, the
 mission's margin is the preference, and the MILP fallback takes over when the LPs fail."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -74,11 +77,12 @@ def test_cache_gives_the_same_plan():
     problem = paper_problem((0.5, 0.0, 4.5, 0.0))
     route.clear_cache()
     cold = plan(problem, use_cache=False)
-    misses = route.cache_stats["misses"]
+    misses = route.cached_geometry.cache_info().misses
     warm1 = plan(problem)
-    hits = route.cache_stats["hits"]
+    hits = route.cached_geometry.cache_info().hits
     warm2 = plan(problem)
-    assert route.cache_stats["hits"] == hits + 1 and route.cache_stats["misses"] == misses + 1
+    info = route.cached_geometry.cache_info()
+    assert info.hits == hits + 1 and info.misses == misses + 1
     assert np.array_equal(cold.plan.inputs, warm1.plan.inputs)
     assert np.array_equal(cold.plan.inputs, warm2.plan.inputs)
     # another geometry (a margin) is another key, not a stale entry
@@ -151,3 +155,14 @@ def test_serpentine_field_takes_the_lp_path():
     assert result.status is PlanStatus.EXACT_SOLUTION and result.stats["method"] == "lp"
     verdict = verify(problem, result.plan)
     assert verdict.ok and verdict.min_clearance >= 0.1 - 1e-6
+
+
+def test_the_lp_solver_prints_nothing():
+    """HiGHS (highspy) is silenced before its first use: `plan --json` owns stdout."""
+    code = ("import numpy as np; from ras_mav.planning.axis_lp import solve_axis; "
+            "lo = np.full(52, 0.0); hi = np.full(52, 5.0); lo[-2:] = 4.0; "
+            "print('u' if solve_axis(0.5, 0.0, lo, hi, 50, 0.1, 1.0, 1.0, 0.1) is not None "
+            "else 'none', end='')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True)
+    assert out.stdout == "u"

@@ -188,8 +188,9 @@ def main() -> None:
     print("\nsolved by: " + ", ".join(f"{k} {v}" for k, v in sorted(methods.items()))
           + "; infeasible proven by test: "
           + ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())))
-    print(f"\nplanning time median {statistics.median(times) * 1e3:.2f} ms, p90 "
-          f"{_pct(times, 90) * 1e3:.2f} ms, max {max(times) * 1e3:.1f} ms")
+    if times:
+        print(f"\nplanning time median {statistics.median(times) * 1e3:.2f} ms, p90 "
+              f"{_pct(times, 90) * 1e3:.2f} ms, max {max(times) * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":

@@ -35,13 +35,21 @@ class DoubleIntegrator:
         return self.A @ np.asarray(x, float) + self.B @ np.asarray(u, float)
 
     def rollout(self, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        """Inputs (N, 2) from x0 (4,) to states (N+1, 4), states[0] = x0."""
+        """Inputs (N, 2) from x0 (4,) to states (N+1, 4), states[0] = x0.
+
+        The exact zero-order hold by cumulative sums per axis (no per-step Python loop):
+        v_k = v_0 + tau sum(u), p_{k+1} = p_k + tau v_k + u_k tau²/2.
+        """
         inputs = np.asarray(inputs, float).reshape(-1, 2)
+        x0 = np.asarray(x0, float)
+        tau = self.tau_s
         states = np.empty((len(inputs) + 1, 4))
-        states[0] = x0
-        at, bt = self.A.T, self.B.T
-        for k, u in enumerate(inputs):
-            states[k + 1] = states[k] @ at + u @ bt
+        for axis, (ip, iv) in enumerate(((0, 1), (2, 3))):
+            u = inputs[:, axis]
+            v = np.concatenate([[x0[iv]], x0[iv] + tau * np.cumsum(u)])
+            dp = tau * v[:-1] + 0.5 * tau * tau * u
+            states[:, ip] = np.concatenate([[x0[ip]], x0[ip] + np.cumsum(dp)])
+            states[:, iv] = v
         return states
 
     def brake_inputs(self, v: np.ndarray) -> np.ndarray:

@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ras_mav.planning import registry
-from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition
+from ras_mav.planning.base import PlannerParams, PlanResult, PlanStatus, StopCondition
+
+if TYPE_CHECKING:
+    from ras_mav.mission import Mission
 
 __all__ = ["PlanResult", "PlanStatus", "StopCondition", "registry", "solve_mission"]
 
 
-def solve_mission(mission, planner: str | None = None, params=None, seed: int | None = None,
+def solve_mission(mission: Mission, planner: str | None = None,
+                  params: PlannerParams | None = None, seed: int | None = None,
                   x0: np.ndarray | None = None) -> PlanResult:
     """Run the mission's planner (or another) with its seed; the plan is tagged with both.
 
@@ -26,7 +31,7 @@ def solve_mission(mission, planner: str | None = None, params=None, seed: int | 
         params = cfg.params_for(name)
     seed = cfg.seed if seed is None else seed
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
-    stop = StopCondition(max_iterations=getattr(params, "max_iterations", None),
+    stop = StopCondition(max_iterations=params.iteration_limit,
                          time_limit_s=cfg.time_limit_s)
     t0 = time.perf_counter()
     result = spec.solve(problem, params, np.random.default_rng(seed), stop)

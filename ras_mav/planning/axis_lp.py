@@ -11,11 +11,11 @@ which makes the exact zero-order-hold step p_{k+1} = p_k + tau (v_k + v_{k+1}) /
 
 Every avoid, field and target constraint is a variable bound, and each row has two or
 three entries, so the bounded dual simplex of HiGHS (Huangfu & Hall, "Parallelizing the
-dual revised simplex method", Math. Prog. Comp. 2018), bundled in SciPy, solves it in well
-under a millisecond. The matrix depends only on N and tau and is built once; SciPy's
-compiled HiGHS module takes the model directly (no `linprog` input checking), with
-`scipy.optimize.milp` as the fallback where that module is absent. SciPy is imported only
-when an LP is solved.
+dual revised simplex method", Math. Prog. Comp. 2018) solves it in well
+under a millisecond. The matrix depends only on N and tau and is built once; HiGHS's own
+Python package (`highspy`) takes the model directly (no `linprog` input checking), through
+a solver object the caller passes in (`AxisLpSolver`). highspy is imported only when an LP
+is solved.
 
 Failsafe stops (`contingency`): the stop of sample k after a coast T_c and full braking
 reaches p + v T_c + v|v|/(2 u_max) (plus at most u_max tau²/8 for the last, partial
@@ -32,9 +32,13 @@ limit near a face is the true stopping distance, not the chord v (T_c + v_max/(2
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache, lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import highspy
 
 _SLACK = 1e-6  # as milp.py: kept inside every bound so that re-simulation never crosses one
 _CUTS = 9  # tangent cuts of the stopping reach per sample (spacing v_max / 8)
@@ -78,21 +82,22 @@ def _matrix(n: int, tau: float, coefs: tuple[float, ...] = ()) -> tuple[np.ndarr
             cols += [k - 1, m + k - 1, m + k - 1]
             vals += [-1.0, -0.5 * tau, -1.0]
     order = np.lexsort((rows, cols))
-    r, c, v = np.array(rows)[order], np.array(cols)[order], np.array(vals, float)[order]
-    start = np.searchsorted(c, np.arange(2 * m + 1)).astype(np.int32)
-    return start, r.astype(np.int32), v
+    r_idx, c_idx = np.array(rows)[order], np.array(cols)[order]
+    start = np.searchsorted(c_idx, np.arange(2 * m + 1)).astype(np.int32)
+    return start, r_idx.astype(np.int32), np.array(vals, float)[order]
 
 
 def solve_axis(
     p0: float, v0: float, lo: np.ndarray, hi: np.ndarray, n: int, tau: float, u_max: float,
     v_max: float, v_tol: float, stop: tuple[np.ndarray, np.ndarray, float] | None = None,
+    solver: AxisLpSolver | None = None,
 ) -> np.ndarray | None:
     """Inputs (n+1,) for one axis, or None when infeasible.
 
     lo, hi (n+2,): bounds on samples 0..n+1 (row 0, the start, is ignored); samples n and
     n+1 must already carry the target's bounds. stop: (stop_lo, stop_hi, coast_s), the
     bounds (n+2,) each sample's failsafe stop must keep (row 0 ignored; an infinite one
-    leaves that sample's stop free).
+    leaves that sample's stop free). solver: the HiGHS instance to use (a new one if None).
     """
     m = n + 1
     col_lo = np.empty(2 * m)
@@ -118,69 +123,72 @@ def solve_axis(
         s_lo, s_hi = np.asarray(stop[0], float)[1:], np.asarray(stop[1], float)[1:]
         row_lo = np.concatenate([row_lo, *[s_lo - off + eps for _, off in cuts[:-1]]])
         row_hi = np.concatenate([row_hi, *[s_hi + off - eps for _, off in cuts[:-1]]])
-    x = _highs(_matrix(n, tau, coefs), 2 * m, row_lo, row_hi, col_lo, col_hi)
+    x = (solver or AxisLpSolver()).solve(n, tau, coefs, row_lo, row_hi, col_lo, col_hi)
     if x is None:
         return None
     v = np.concatenate([[v0], x[m:]])
     return np.clip(np.diff(v) / tau, -u_max, u_max)
 
 
-def _highs(csc, n_col: int, row_lo, row_hi, col_lo, col_hi) -> np.ndarray | None:
-    try:
-        from scipy.optimize._highspy import _core  # SciPy's compiled HiGHS
-    except ImportError:
-        return _milp(csc, n_col, row_lo, row_hi, col_lo, col_hi)
-    lp = _lp_skeleton(_core, csc, n_col, len(row_lo))
-    lp.row_lower_, lp.row_upper_ = row_lo, row_hi
-    lp.col_lower_, lp.col_upper_ = col_lo, col_hi
-    h = _solver(_core)
-    h.passModel(lp)
-    h.run()
-    if h.getModelStatus() != _core.HighsModelStatus.kOptimal:
-        return None
-    return np.asarray(h.getSolution().col_value, float)
+@cache
+def _quiet_highs_type() -> type[highspy.Highs]:
+    """highspy.Highs, silenced before its constructor enables the callbacks (which otherwise
+    prints HiGHS's banner on stdout, into `ras-mav plan --json`). Made once: a type."""
+    import highspy
+
+    class QuietHighs(highspy.Highs):
+        def enableCallbacks(self) -> None:  # noqa: N802 - highspy's name
+            self.setOptionValue("output_flag", False)
+            super().enableCallbacks()
+
+    return QuietHighs
 
 
-_SOLVERS: dict[int, object] = {}
-_SKELETONS: dict[tuple[int, int], object] = {}
+class AxisLpSolver:
+    """One HiGHS instance (its options set once) and the LPs of the horizons it has solved.
 
+    Made by the caller and passed in (`solve_axis(..., solver=)`), so that nothing is held at
+    module level: route-lp makes one per plan. Each LP is kept per (n, tau, cuts) with its
+    matrix, and only its bounds change between solves; `passModel` replaces the model.
+    HiGHS is reached through its own Python package, `highspy` (`highspy.Highs`).
+    """
 
-def _solver(core):
-    """One HiGHS instance per module (its options set once); passModel replaces the model."""
-    if 0 not in _SOLVERS:
-        h = core._Highs()
-        h.setOptionValue("output_flag", False)
-        h.setOptionValue("presolve", "off")
-        h.setOptionValue("threads", 1)
-        _SOLVERS[0] = h
-    return _SOLVERS[0]
+    def __init__(self) -> None:
+        import highspy  # lazy: importing the planners stays cheap
 
+        self._hs = highspy
+        self._h = _quiet_highs_type()()
+        self._h.disableCallbacks()  # none are used: no Python call per simplex iteration
+        for name, value in (("presolve", "off"), ("threads", 1)):
+            self._h.setOptionValue(name, value)
+        self._lps: dict[tuple[int, float, tuple[float, ...]], highspy.HighsLp] = {}
 
-def _lp_skeleton(core, csc, n_col: int, n_row: int):
-    """The LP of one horizon without its bounds, built once per matrix."""
-    key = (id(csc), n_row)
-    lp = _SKELETONS.get(key)
-    if lp is None:
-        lp = core.HighsLp()
-        lp.num_col_, lp.num_row_ = n_col, n_row
-        lp.col_cost_ = np.zeros(n_col)
-        mat = lp.a_matrix_
-        mat.format_ = core.MatrixFormat.kColwise
-        mat.start_, mat.index_, mat.value_ = csc
-        mat.num_col_, mat.num_row_ = n_col, n_row
-        lp.a_matrix_ = mat
-        if len(_SKELETONS) > 512:
-            _SKELETONS.clear()
-        _SKELETONS[key] = lp
-    return lp
+    def _lp(self, n: int, tau: float, coefs: tuple[float, ...]) -> highspy.HighsLp:
+        key = (n, tau, coefs)
+        lp = self._lps.get(key)
+        if lp is None:
+            hs = self._hs
+            start, index, value = _matrix(n, tau, coefs)
+            n_col, n_row = 2 * (n + 1), (2 + len(coefs)) * (n + 1)
+            lp = hs.HighsLp()
+            lp.num_col_, lp.num_row_ = n_col, n_row
+            lp.col_cost_ = np.zeros(n_col)
+            mat = lp.a_matrix_
+            mat.format_ = hs.MatrixFormat.kColwise
+            mat.start_, mat.index_, mat.value_ = start, index, value
+            mat.num_col_, mat.num_row_ = n_col, n_row
+            lp.a_matrix_ = mat
+            self._lps[key] = lp
+        return lp
 
-
-def _milp(csc, n_col: int, row_lo, row_hi, col_lo, col_hi) -> np.ndarray | None:
-    from scipy.optimize import Bounds, LinearConstraint, milp
-    from scipy.sparse import csc_matrix
-
-    start, index, value = csc
-    a = csc_matrix((value, index, start), shape=(len(row_lo), n_col))
-    res = milp(np.zeros(n_col), constraints=LinearConstraint(a, row_lo, row_hi),
-               bounds=Bounds(col_lo, col_hi))
-    return np.asarray(res.x, float) if res.status == 0 and res.x is not None else None
+    def solve(self, n: int, tau: float, coefs: tuple[float, ...], row_lo: np.ndarray,
+              row_hi: np.ndarray, col_lo: np.ndarray, col_hi: np.ndarray) -> np.ndarray | None:
+        """A feasible point of the horizon-n LP with these bounds, or None (infeasible)."""
+        lp = self._lp(n, tau, coefs)
+        lp.row_lower_, lp.row_upper_ = row_lo, row_hi
+        lp.col_lower_, lp.col_upper_ = col_lo, col_hi
+        self._h.passModel(lp)
+        self._h.run()
+        if self._h.getModelStatus() != self._hs.HighsModelStatus.kOptimal:
+            return None
+        return np.asarray(self._h.getSolution().col_value, float)

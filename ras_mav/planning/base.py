@@ -1,11 +1,17 @@
-"""The one planner contract: solve(problem, params, rng, stop) -> PlanResult (OMPL's Planner)."""
+"""The one planner contract: solve(problem, params, rng, stop) -> PlanResult (OMPL's Planner).
+
+Also the pieces every planner shares: the params base class, the spec a registry entry is
+made of, the start check, and the clearance-margin fall-back ladder.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, Protocol
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
@@ -50,12 +56,69 @@ class PlanResult:
     message: str = ""  # why, in one line (e.g. the infeasibility reason)
 
 
-class Planner(Protocol):
-    """A planner module's solve function. It never reads files, prints or plots."""
+@dataclass(frozen=True)
+class PlannerParams:
+    """Base of every planner's params dataclass (its fields are the planner's parameters)."""
 
-    def __call__(
-        self, problem: Problem, params: Any, rng: np.random.Generator, stop: StopCondition
-    ) -> PlanResult: ...
+    @property
+    def iteration_limit(self) -> int | None:
+        """The planner's iteration bound for the StopCondition, if it has one."""
+        value = getattr(self, "max_iterations", None)
+        return int(value) if value is not None else None
+
+
+P = TypeVar("P", bound=PlannerParams, covariant=True)
+
+
+@dataclass(frozen=True)
+class PlannerSpec(Generic[P]):
+    """A planner by name: its solve function, its params type (with defaults) and a summary.
+
+    A planner module's solve never reads files, prints or plots.
+    """
+
+    name: str
+    planner: Callable[[Problem, P, np.random.Generator, StopCondition], PlanResult]
+    params_type: type[P]
+    summary: str
+
+    def make_params(self, values: Mapping[str, object]) -> P:
+        """Params from a mapping; unknown keys raise KeyError naming the key."""
+        names = {f.name for f in dataclasses.fields(self.params_type)}
+        for key in values:
+            if key not in names:
+                raise KeyError(key)
+        return self.params_type(**values)  # type: ignore[arg-type]  # checked by the dataclass
+
+    def solve(self, problem: Problem, params: PlannerParams, rng: np.random.Generator,
+              stop: StopCondition) -> PlanResult:
+        """Run the planner; params must be of this planner's params type."""
+        if not isinstance(params, self.params_type):
+            raise TypeError(f"{self.name} takes {self.params_type.__name__}, "
+                            f"not {type(params).__name__}")
+        return self.planner(problem, params, rng, stop)
+
+
+MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin, tried in turn
+
+
+def margin_ladder(problem: Problem, preferred: float) -> Iterator[tuple[float, Problem]]:
+    """(margin, problem at that margin), largest first, skipping margins the start breaks.
+
+    A start closer than m to a box can keep no plan at margin m (every plan begins there),
+    so that margin is skipped without a search; margin 0 is always offered.
+    """
+    for m in sorted({preferred * s for s in MARGIN_LADDER}, reverse=True):
+        pm = problem.with_margin(m)
+        if m > 0 and not pm.state_valid(pm.x0):
+            continue
+        yield m, pm
+
+
+def margin_note(used: float, preferred: float) -> str:
+    """The phrase a plan's message carries about its margin."""
+    return f"margin {used:g}" + ("" if used == preferred else
+                                 f" (preferred {preferred:g} does not work)")
 
 
 def start_problem(problem: Problem) -> str | None:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ras_mav.model import Box, Problem
+from ras_mav.model.profile import interval_time
 from ras_mav.plan import Plan
 
 _SIDES = 4  # left of x_lo, right of x_hi, below y_lo, above y_hi
@@ -248,56 +249,18 @@ def axis_lower_bound(problem: Problem, x0: np.ndarray | None = None) -> int:
     """
     start = problem.x0 if x0 is None else x0
     dyn, tb = problem.dynamics, problem.target.box
-    t_x = free_time(float(start[0]), float(start[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max)
-    t_y = free_time(float(start[2]), float(start[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max)
+    t_x = interval_time(float(start[0]), float(start[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max)
+    t_y = interval_time(float(start[2]), float(start[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max)
     n = max(0, int(np.floor(max(t_x, t_y) / dyn.tau_s)) - 1)
     while solve_horizon(problem, n, boxes=[], x0=start).status != "feasible":
         n += 1
     return n
 
 
-def free_time(p: float, v: float, lo: float, hi: float, a: float, vmax: float) -> float:
-    """Continuous-time minimum time to come to rest inside [lo, hi] (a lower bound)."""
-    stop = p + v * abs(v) / (2 * a)
-    if lo <= stop <= hi:
-        return abs(v) / a
-    goal = lo if stop < lo else hi
-    d = goal - p
-    sgn = 1.0 if d > 0 else -1.0
-    v1 = sgn * v  # speed toward the goal (may be negative)
-    dist = abs(d)
-    # accelerate to peak vp then brake: (vp² - v1²)/2a + vp²/2a = dist
-    vp = np.sqrt(max((2 * a * dist + v1 * v1) / 2.0, 0.0))
-    if vp <= vmax:
-        return (vp - v1) / a + vp / a
-    t_acc = (vmax - v1) / a
-    d_acc = (vmax * vmax - v1 * v1) / (2 * a)
-    d_dec = vmax * vmax / (2 * a)
-    return t_acc + (dist - d_acc - d_dec) / vmax + vmax / a
-
-
 def expand_inputs(inputs: np.ndarray, step_s: np.ndarray, tau_s: float) -> np.ndarray:
     """Multi-rate inputs (M, 2) held for step_s (M,) as inputs held for tau each (exact ZOH)."""
     reps = np.rint(np.asarray(step_s, float) / tau_s).astype(int)
     return np.repeat(np.asarray(inputs, float).reshape(-1, 2), reps, axis=0)
-
-
-def rollout(x0: np.ndarray, inputs: np.ndarray, tau_s: float) -> np.ndarray:
-    """The exact zero-order-hold states (N+1, 4) of inputs (N, 2), by cumulative sums.
-
-    The same as `DoubleIntegrator.rollout` up to round-off (about 1e-15), without its
-    per-step Python loop.
-    """
-    inputs = np.asarray(inputs, float).reshape(-1, 2)
-    x0 = np.asarray(x0, float)
-    states = np.empty((len(inputs) + 1, 4))
-    for axis, (ip, iv) in enumerate(((0, 1), (2, 3))):
-        u = inputs[:, axis]
-        v = np.concatenate([[x0[iv]], x0[iv] + tau_s * np.cumsum(u)])
-        dp = tau_s * v[:-1] + 0.5 * tau_s * tau_s * u
-        states[:, ip] = np.concatenate([[x0[ip]], x0[ip] + np.cumsum(dp)])
-        states[:, iv] = v
-    return states
 
 
 def finish_plan(
@@ -311,14 +274,14 @@ def finish_plan(
     """
     dyn = problem.dynamics
     inputs = np.asarray(inputs, float).reshape(-1, 2).copy()
-    states = rollout(problem.x0, inputs, dyn.tau_s)
+    states = dyn.rollout(problem.x0, inputs)
     if len(inputs):
         v = states[-2, [1, 3]]
         inputs[-1] = np.clip(-v / dyn.tau_s, -dyn.u_max, dyn.u_max)
     while len(inputs) > 1 and np.all(inputs[-1] == 0) and problem.in_target(states[-2]):
         inputs = inputs[:-1]
         states = states[:-1]
-    states = rollout(problem.x0, inputs, dyn.tau_s)
+    states = dyn.rollout(problem.x0, inputs)
     in_xt = [k for k in range(len(states)) if problem.in_target(states[k])]
     reach = in_xt[0] if in_xt else len(states) - 1
     return Plan(

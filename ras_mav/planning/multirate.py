@@ -31,7 +31,16 @@ import numpy as np
 from ras_mav.model import DoubleIntegrator, Problem
 from ras_mav.plan import Plan
 from ras_mav.planning import contingency
-from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
+from ras_mav.planning.base import (
+    PlannerParams,
+    PlannerSpec,
+    PlanResult,
+    PlanStatus,
+    StopCondition,
+    margin_ladder,
+    margin_note,
+    start_problem,
+)
 from ras_mav.planning.feasibility import classify
 from ras_mav.planning.milp import (
     axis_lower_bound,
@@ -40,15 +49,13 @@ from ras_mav.planning.milp import (
     finish_plan,
     solve_horizon,
 )
-from ras_mav.planning.registry import PlannerSpec, register
 
 NAME = "multirate"
-_MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin
 _CONTINGENCY_SPEEDS = (1.0, 0.7, 0.5, 0.35, 0.25)  # fractions of v_max tried in turn
 
 
 @dataclass(frozen=True)
-class MultirateParams:
+class MultirateParams(PlannerParams):
     """Defaults suit the paper's field (tau = 0.1 s, 5×5 field)."""
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
@@ -113,8 +120,7 @@ def solve(
                  cruise_speed=fraction_v * problem.dynamics.v_max, n_steps=plan.n_steps)
     plan.stats = {**plan.stats, **stats}
     plan.params = asdict(params)
-    notes = [f"margin {m:g}" + ("" if m == preferred else f" (preferred {preferred:g} "
-                                                          "does not work)")]
+    notes = [margin_note(m, preferred)]
     if params.contingency:
         notes.append(f"{contingency.note(fracs)} at cruise "
                      f"{fraction_v * problem.dynamics.v_max:g}")
@@ -127,10 +133,10 @@ def _over_margins(
     stop: StopCondition, preferred: float, stop_rows: bool,
 ) -> tuple[Plan, float, float, tuple | None] | None:
     """(plan, margin, speed, contingency fractions) at the largest margin that works."""
-    for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
+    for m, pm in margin_ladder(problem, preferred):
         if stop.expired(0):
             break
-        plan = _plan(problem.with_margin(m), params, fraction_v, escape, stop, stop_rows)
+        plan = plan_at_margin(pm, params, fraction_v, escape, stop, stop_rows)
         if plan is not None:
             fracs = (contingency.rest_fraction(problem, plan, params.coast_s)
                      if params.contingency else None)
@@ -138,11 +144,12 @@ def _over_margins(
     return None
 
 
-def _plan(
+def plan_at_margin(
     problem: Problem, params: MultirateParams, fraction_v: float, escape: np.ndarray | None,
     stop: StopCondition, stop_rows: bool = False,
 ) -> Plan | None:
-    """A verified-by-self plan at cruise fraction_v, or None; stop_rows: every sample after
+    """A self-checked plan at the problem's own margin and cruise fraction_v, or None (the
+    step route-lp falls back to when its LPs fail); stop_rows: every sample after
     the start (of the direct search, or of the tail after an escape) keeps a clear
     failsafe stop by construction (`milp.add_stop_rows`)."""
     dyn = problem.dynamics
@@ -244,9 +251,7 @@ def _self_check(problem: Problem, plan: Plan) -> bool:
                 and np.max(np.abs(plan.states[-1, [1, 3]])) <= 1e-6)
 
 
-register(
-    PlannerSpec(
-        NAME, solve, MultirateParams,
-        "coarse-to-fine MILP with LP time compression; infeasibility reasons, margin fallback",
-    )
+SPEC = PlannerSpec(
+    NAME, solve, MultirateParams,
+    "coarse-to-fine MILP with LP time compression; infeasibility reasons, margin fallback",
 )

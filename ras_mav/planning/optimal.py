@@ -17,16 +17,22 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ras_mav.model import Problem
-from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
+from ras_mav.planning.base import (
+    PlannerParams,
+    PlannerSpec,
+    PlanResult,
+    PlanStatus,
+    StopCondition,
+    start_problem,
+)
 from ras_mav.planning.feasibility import classify
 from ras_mav.planning.milp import axis_lower_bound, finish_plan, solve_horizon
-from ras_mav.planning.registry import PlannerSpec, register
 
 NAME = "optimal"
 
 
 @dataclass(frozen=True)
-class OptimalParams:
+class OptimalParams(PlannerParams):
     max_steps: int = 300  # give up (TIMEOUT) beyond this horizon, >= 1
     time_limit_s: float = 120.0  # per MILP solve (s, > 0); a time-out is never "infeasible"
 
@@ -72,5 +78,5 @@ def solve(
                       f"minimum {n_star} steps to the target (proven), then braking to rest")
 
 
-register(PlannerSpec(NAME, solve, OptimalParams,
-                     "minimum-time MILP (HiGHS), N searched upward from the free bound"))
+SPEC = PlannerSpec(NAME, solve, OptimalParams,
+                   "minimum-time MILP (HiGHS), N searched upward from the free bound")

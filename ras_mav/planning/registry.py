@@ -1,48 +1,30 @@
-"""Planners by name: backs `--planner NAME`, mission files and the parametrized tests."""
+"""Planners by name: backs `--planner NAME`, mission files and the parametrized tests.
+
+An explicit table: each planner module exports its `SPEC`, and this module lists them. The
+planner modules never import this one, so nothing registers itself at import time.
+"""
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Mapping
+from types import MappingProxyType
 
-from ras_mav.planning.base import Planner
+from ras_mav.planning import multirate, optimal, routelp, rrt_paper
+from ras_mav.planning.base import PlannerParams, PlannerSpec
 
+__all__ = ["DEFAULT_PLANNER", "PLANNERS", "PlannerSpec", "get", "names"]
 
-@dataclass(frozen=True)
-class PlannerSpec:
-    name: str
-    solve: Planner
-    params_type: type  # a dataclass whose fields are the planner's parameters, with defaults
-    summary: str
-
-    def make_params(self, values: dict[str, Any]) -> Any:
-        """Params from a mapping; unknown keys raise KeyError naming the key."""
-        names = {f.name for f in dataclasses.fields(self.params_type)}
-        for key in values:
-            if key not in names:
-                raise KeyError(key)
-        return self.params_type(**values)
+PLANNERS: Mapping[str, PlannerSpec[PlannerParams]] = MappingProxyType({
+    spec.name: spec
+    for spec in (multirate.SPEC, optimal.SPEC, routelp.SPEC, rrt_paper.SPEC)
+})
+DEFAULT_PLANNER = routelp.NAME
 
 
-_REGISTRY: dict[str, PlannerSpec] = {}
-DEFAULT_PLANNER = "route-lp"
-
-
-def register(spec: PlannerSpec) -> None:
-    _REGISTRY[spec.name] = spec
-
-
-def get(name: str) -> PlannerSpec:
-    _load_builtin()
-    return _REGISTRY[name]
+def get(name: str) -> PlannerSpec[PlannerParams]:
+    """The planner called `name`; KeyError when there is none."""
+    return PLANNERS[name]
 
 
 def names() -> list[str]:
-    _load_builtin()
-    return sorted(_REGISTRY)
-
-
-def _load_builtin() -> None:
-    # Imported here so that registering a planner never needs an import cycle.
-    from ras_mav.planning import multirate, optimal, routelp, rrt_paper  # noqa: F401
+    return sorted(PLANNERS)

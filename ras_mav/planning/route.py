@@ -7,35 +7,33 @@ metric: a straight segment (dx, dy) takes at least max(|dx|, |dy|) / v_max, so e
 L-infinity lengths (a small Euclidean term breaks ties). The goal is the target box shrunk by
 the same inflation; each node connects to its nearest point there.
 
-The route is timed by a trapezoidal along-route profile (acceleration u_max, speed v_max, in
-the L-infinity measure) and scaled to a horizon of N steps. Step k of the horizon is then
-given, for every box, the half-plane (one of the box's four sides) that separates both of
-its route points from the box the most: a box-side assignment of the big-M model of
-`milp.solve_horizon` with every binary fixed. With it, every avoid constraint bounds one
-axis only, and the model splits into one linear program per axis (`axis_lp`).
+The route is timed by the trapezoidal along-route profile of `model.profile` (acceleration
+u_max, speed v_max, in the L-infinity measure) and scaled to a horizon of N steps. Step k
+of the horizon is then given, for every box, the half-plane (one of the box's four sides)
+that separates both of its route points from the box the most: a box-side assignment of
+the big-M model of `milp.solve_horizon` with every binary fixed. With it, every avoid
+constraint bounds one axis only, and the model splits into one linear program per axis (`axis_lp`).
 
 Everything that depends only on the geometry (inflated boxes, nodes, their visibility and
-the node-to-goal links) is built once per geometry and kept in a small cache keyed on it.
+the node-to-goal links) is built once per geometry and kept in a small LRU cache keyed on it.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from ras_mav.model import Box, Problem
+from ras_mav.model import Box, DoubleIntegrator, Problem, Target
+from ras_mav.model.profile import Trapezoid
 
 _SLACK = 1e-6  # the solver slack of milp.py, kept inside every bound
 _NODE_OFFSET = 0.02  # route nodes sit this far outside the inflated corners (field units)
 _TIE = 0.05  # weight of the Euclidean length in an edge's cost
 _CACHE_SIZE = 32
-
-_cache: OrderedDict[tuple, Geometry] = OrderedDict()
-cache_stats = {"hits": 0, "misses": 0}
 
 
 @dataclass(frozen=True)
@@ -51,39 +49,45 @@ class Geometry:
     box_array: np.ndarray  # (B, 4) the inflated boxes' bounds, for vectorised tests
 
 
-def geometry_key(problem: Problem) -> tuple:
-    d, f, t = problem.dynamics, problem.field, problem.target
-    return (d.tau_s, d.u_max, d.v_max, f.bounds, tuple(b.bounds for b in problem.unsafe),
-            float(problem.margin), t.box.bounds, t.v_tol)
+@dataclass(frozen=True)
+class GeometryKey:
+    """Everything a route geometry depends on (hashable: the cache key)."""
+
+    dynamics: DoubleIntegrator
+    field: Box
+    unsafe: tuple[Box, ...]
+    margin: float
+    target: Target
+
+
+def geometry_key(problem: Problem) -> GeometryKey:
+    return GeometryKey(problem.dynamics, problem.field, tuple(problem.unsafe),
+                       float(problem.margin), problem.target)
 
 
 def geometry(problem: Problem, use_cache: bool = True) -> Geometry:
     """The problem's route geometry, from the cache when its key was seen before."""
     key = geometry_key(problem)
-    if use_cache and key in _cache:
-        _cache.move_to_end(key)
-        cache_stats["hits"] += 1
-        return _cache[key]
-    cache_stats["misses"] += 1
-    geo = _build(problem)
-    if use_cache:
-        _cache[key] = geo
-        while len(_cache) > _CACHE_SIZE:
-            _cache.popitem(last=False)
-    return geo
+    return cached_geometry(key) if use_cache else _build(key)
+
+
+@lru_cache(maxsize=_CACHE_SIZE)
+def cached_geometry(key: GeometryKey) -> Geometry:
+    """`_build`, memoised per geometry (`cached_geometry.cache_info()` counts hits)."""
+    return _build(key)
 
 
 def clear_cache() -> None:
-    _cache.clear()
+    cached_geometry.cache_clear()
 
 
-def _build(problem: Problem) -> Geometry:
-    d = problem.dynamics
+def _build(key: GeometryKey) -> Geometry:
+    d = key.dynamics
     gap = d.u_max * d.tau_s**2 / 8.0 + _SLACK
-    boxes = tuple(b.inflated(problem.margin + gap) for b in problem.unsafe)
-    f = problem.field
+    boxes = tuple(b.inflated(key.margin + gap) for b in key.unsafe)
+    f = key.field
     field_in = Box(f.x_lo + gap, f.x_hi - gap, f.y_lo + gap, f.y_hi - gap)
-    t = problem.target.box
+    t = key.target.box
     goal = Box(t.x_lo + gap, t.x_hi - gap, t.y_lo + gap, t.y_hi - gap)
     pts = []
     off = _NODE_OFFSET
@@ -189,32 +193,6 @@ def route(geo: Geometry, start_xy: np.ndarray) -> np.ndarray | None:
     return np.array([s, *reversed(chain), goal_pt])
 
 
-def profile_time(length: float, s0: float, a: float, vmax: float) -> float:
-    """Fastest time along a path of `length` from speed s0 (>= 0) to rest (trapezoid)."""
-    s0 = min(max(s0, 0.0), vmax)
-    vp = math.sqrt(max(a * length + 0.5 * s0 * s0, 0.0))
-    if vp <= vmax:
-        return (vp - s0) / a + vp / a
-    d_acc = (vmax * vmax - s0 * s0) / (2 * a)
-    d_dec = vmax * vmax / (2 * a)
-    return (vmax - s0) / a + (length - d_acc - d_dec) / vmax + vmax / a
-
-
-def _profile_s(t: np.ndarray, length: float, s0: float, a: float, vmax: float) -> np.ndarray:
-    """Arc length reached at times t on that trapezoid (clipped to the length)."""
-    s0 = min(max(s0, 0.0), vmax)
-    vp = min(math.sqrt(max(a * length + 0.5 * s0 * s0, 0.0)), vmax)
-    t1 = (vp - s0) / a
-    d1 = s0 * t1 + 0.5 * a * t1 * t1
-    d3 = vp * vp / (2 * a)
-    t2 = t1 + max(length - d1 - d3, 0.0) / vp if vp > 0 else t1
-    s = np.where(t <= t1, s0 * t + 0.5 * a * t * t, d1 + vp * (t - t1))
-    late = t > t2
-    tl = t - t2
-    s = np.where(late, d1 + vp * (t2 - t1) + vp * tl - 0.5 * a * tl * tl, s)
-    return np.clip(s, 0.0, length)
-
-
 def timed_points(path: np.ndarray, n: int, total_s: float, s0: float, a: float,
                  vmax: float) -> np.ndarray:
     """Route points (n + 2, 2) at samples 0..n+1 when the route is flown in n steps."""
@@ -223,7 +201,7 @@ def timed_points(path: np.ndarray, n: int, total_s: float, s0: float, a: float,
     cum = np.concatenate([[0.0], np.cumsum(lens)])
     length = float(cum[-1])
     t = np.arange(n + 2) * (total_s / max(n, 1))
-    s = _profile_s(np.minimum(t, total_s), length, s0, a, vmax)
+    s = Trapezoid(length, s0, a, vmax).sample(np.minimum(t, total_s))[0]
     out = np.empty((n + 2, 2))
     for axis in (0, 1):
         out[:, axis] = np.interp(s, cum, path[:, axis])

@@ -34,29 +34,36 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ras_mav.model import Problem
+from ras_mav.model.profile import interval_time, min_time_to_rest
 from ras_mav.plan import Plan
 from ras_mav.planning import contingency, multirate
-from ras_mav.planning.axis_lp import solve_axis
-from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
+from ras_mav.planning.axis_lp import AxisLpSolver, solve_axis
+from ras_mav.planning.base import (
+    PlannerParams,
+    PlannerSpec,
+    PlanResult,
+    PlanStatus,
+    StopCondition,
+    margin_ladder,
+    margin_note,
+    start_problem,
+)
 from ras_mav.planning.feasibility import classify
-from ras_mav.planning.milp import finish_plan, free_time
-from ras_mav.planning.registry import PlannerSpec, register
+from ras_mav.planning.milp import finish_plan
 from ras_mav.planning.route import (
     axis_bounds,
     geometry,
-    profile_time,
     route,
     stop_bounds,
     timed_points,
 )
 
 NAME = "route-lp"
-_MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin
 _CONTINGENCY_UP = 6  # extra upward horizons with contingency (strides reach ~ +60 steps)
 
 
 @dataclass(frozen=True)
-class RouteLpParams:
+class RouteLpParams(PlannerParams):
     """Defaults suit the paper's field (tau = 0.1 s, 5×5 field)."""
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
@@ -98,16 +105,14 @@ def solve(
                                    contingency=params.contingency, coast_s=params.coast_s)
     coast = params.coast_s if params.contingency else None
     plan, used, how, lps = None, 0.0, "", 0
-    for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
+    solver = AxisLpSolver()  # one HiGHS instance for every LP of this plan
+    for m, pm in margin_ladder(problem, preferred):
         if stop.expired(0):
             break
-        pm = problem.with_margin(m)
-        if m > 0 and not pm.state_valid(pm.x0):
-            continue  # the start itself is closer than m to a box: no plan keeps m
-        plan, how, n_lp = lp_plan(pm, params, feas.escape, coast)
+        plan, how, n_lp = lp_plan(pm, params, feas.escape, coast, solver)
         lps += n_lp
         if plan is None and params.fallback:
-            plan = multirate._plan(pm, mr, 1.0, feas.escape, stop, params.contingency)
+            plan = multirate.plan_at_margin(pm, mr, 1.0, feas.escape, stop, params.contingency)
             how = "milp"
         if plan is not None:
             used = m
@@ -133,8 +138,7 @@ def solve(
                  contingency_fraction_after_start=fracs[1] if fracs else None)
     plan.planner, plan.params = NAME, asdict(params)
     plan.stats = {**plan.stats, **stats}
-    note = f"margin {used:g}" + ("" if used == preferred else
-                                 f" (preferred {preferred:g} does not work)")
+    note = margin_note(used, preferred)
     if fracs is not None:
         note += ", " + contingency.note(fracs)
     return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,
@@ -155,18 +159,20 @@ def _delegate(problem, params, preferred, rng, stop) -> PlanResult:
 
 def lp_plan(
     problem: Problem, params: RouteLpParams, escape: np.ndarray | None = None,
-    coast_s: float | None = None,
+    coast_s: float | None = None, solver: AxisLpSolver | None = None,
 ) -> tuple[Plan | None, str, int]:
     """(plan, "lp" or "lp+escape", LP solves): the LP path alone, no MILP.
 
     coast_s: also give every sample after the first a clear failsafe stop (that coast, then
-    full braking); the escape stop of a moving start, if used, is not constrained."""
-    inputs, n_lp = lp_inputs(problem, problem.x0, params, coast_s)
+    full braking); the escape stop of a moving start, if used, is not constrained.
+    solver: the LP solver to use (a new one if None)."""
+    solver = solver or AxisLpSolver()
+    inputs, n_lp = lp_inputs(problem, problem.x0, params, coast_s, solver)
     how = "lp"
     if inputs is None and escape is not None and len(escape):
         rest = problem.dynamics.rollout(problem.x0, escape)[-1]
         rest[[1, 3]] = 0.0
-        tail, more = lp_inputs(problem, rest, params, coast_s)
+        tail, more = lp_inputs(problem, rest, params, coast_s, solver)
         n_lp += more
         if tail is not None:
             inputs, how = np.vstack([escape, tail]), "lp+escape"
@@ -178,6 +184,7 @@ def lp_plan(
 
 def lp_inputs(
     problem: Problem, x0: np.ndarray, params: RouteLpParams, coast_s: float | None = None,
+    solver: AxisLpSolver | None = None,
 ) -> tuple[np.ndarray | None, int]:
     """(inputs (N+1, 2) reaching the target at N and braking to rest, or None; LP count).
 
@@ -186,6 +193,7 @@ def lp_inputs(
     the route's full-speed timing underestimates the slower plan.
     """
     dyn, tb = problem.dynamics, problem.target.box
+    lp = solver or AxisLpSolver()
     geo = geometry(problem, params.use_cache)
     path = route(geo, x0[[0, 2]])
     if path is None:
@@ -195,9 +203,10 @@ def lp_inputs(
     s0 = float(np.dot(x0[[1, 3]], seg / scale) / max(np.dot(seg / scale, seg / scale), 1e-12)) \
         if scale > 0 else 0.0
     length = float(np.sum(np.max(np.abs(np.diff(path, axis=0)), axis=1)))
-    t_route = profile_time(length, s0, dyn.u_max, dyn.v_max)
-    t_axes = (free_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
-              free_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
+    s0 = min(max(s0, 0.0), dyn.v_max)  # the route is timed from rest or moving along it
+    t_route = min_time_to_rest(length, s0, dyn.u_max, dyn.v_max)
+    t_axes = (interval_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
+              interval_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
     t_free = max(t_axes)
     order = (0, 1) if t_axes[0] >= t_axes[1] else (1, 0)  # the critical axis fails first
     n_free = max(1, int(math.floor(t_free / dyn.tau_s)) - 1)
@@ -222,7 +231,7 @@ def lp_inputs(
             count += 1
             stop = None if stops is None else (stops[0][:, axis], stops[1][:, axis], coast_s)
             u = solve_axis(float(x0[ip]), float(x0[iv]), lo[:, axis], hi[:, axis], n,
-                           dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol, stop)
+                           dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol, stop, lp)
             if u is None:
                 return None
             out[:, axis] = u
@@ -297,9 +306,7 @@ def _step_ranges(x: np.ndarray, u: np.ndarray, tau: float) -> tuple[np.ndarray, 
     return lo, hi
 
 
-register(
-    PlannerSpec(
-        NAME, solve, RouteLpParams,
-        "route-guided per-axis LPs (cached geometry), multirate MILP fallback; reasons, margins",
-    )
+SPEC = PlannerSpec(
+    NAME, solve, RouteLpParams,
+    "route-guided per-axis LPs (cached geometry), multirate MILP fallback; reasons, margins",
 )

@@ -21,8 +21,14 @@ import numpy as np
 
 from ras_mav.model import Problem
 from ras_mav.plan import Plan
-from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
-from ras_mav.planning.registry import PlannerSpec, register
+from ras_mav.planning.base import (
+    PlannerParams,
+    PlannerSpec,
+    PlanResult,
+    PlanStatus,
+    StopCondition,
+    start_problem,
+)
 from ras_mav.planning.tree import PlannerTree
 
 NAME = "rrt-paper"
@@ -30,7 +36,7 @@ _BLOCK = 1024  # random draws are made in blocks, so a seed fixes the whole run
 
 
 @dataclass(frozen=True)
-class RrtPaperParams:
+class RrtPaperParams(PlannerParams):
     """Parameters the paper names, with its values as defaults."""
 
     max_iterations: int = 10_000  # Algorithm 1's loop bound
@@ -197,9 +203,7 @@ def _extract_path(parent: np.ndarray, goal: int) -> list[int]:
     return path[::-1]
 
 
-register(
-    PlannerSpec(
-        NAME, solve, RrtPaperParams,
-        "the paper's RRT (Algorithms 1-4): goal bias, proportional steering, velocity rule",
-    )
+SPEC = PlannerSpec(
+    NAME, solve, RrtPaperParams,
+    "the paper's RRT (Algorithms 1-4): goal bias, proportional steering, velocity rule",
 )
