@@ -102,23 +102,37 @@ class PlannerSpec(Generic[P]):
 MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin, tried in turn
 
 
-def margin_ladder(problem: Problem, preferred: float) -> Iterator[tuple[float, Problem]]:
-    """(margin, problem at that margin), largest first, skipping margins the start breaks.
+def margin_ladder(problem: Problem, preferred: float,
+                  skipped: dict[float, str] | None = None) -> Iterator[tuple[float, Problem]]:
+    """(margin, problem at that margin), largest first, skipping margins proven useless.
 
-    A start closer than m to a box can keep no plan at margin m (every plan begins there),
-    so that margin is skipped without a search; margin 0 is always offered.
+    A margin m is skipped without a search when the start is closer than m to a box (every
+    plan begins there), or when the boxes inflated by m wall the target off from the start
+    (`feasibility.unreachable_reason`, exact and fast); `skipped` collects why. Margin 0 is
+    always offered (its infeasibility is the classifier's to prove).
     """
+    from ras_mav.planning.feasibility import unreachable_reason  # it imports the MILP model
+
     for m in sorted({preferred * s for s in MARGIN_LADDER}, reverse=True):
         pm = problem.with_margin(m)
-        if m > 0 and not pm.state_valid(pm.x0):
+        why = None
+        if m > 0:
+            why = ("the start is closer than that to a box" if not pm.state_valid(pm.x0)
+                   else unreachable_reason(pm))
+        if why:
+            if skipped is not None:
+                skipped[m] = why
             continue
         yield m, pm
 
 
-def margin_note(used: float, preferred: float) -> str:
-    """The phrase a plan's message carries about its margin."""
-    return f"margin {used:g}" + ("" if used == preferred else
-                                 f" (preferred {preferred:g} does not work)")
+def margin_note(used: float, preferred: float, skipped: dict[float, str] | None = None) -> str:
+    """The phrase a plan's message carries about its margin (and why the preferred failed)."""
+    if used == preferred:
+        return f"margin {used:g}"
+    why = (skipped or {}).get(preferred)
+    return f"margin {used:g} (preferred {preferred:g} does not work" + (
+        f": {why})" if why else ")")
 
 
 def start_problem(problem: Problem) -> str | None:

@@ -1,9 +1,11 @@
 """Can a start be saved? Classify it feasible or infeasible, with the reason, in bounded time.
 
 A state is feasible when the vehicle can come to rest without touching a box or leaving the
-field (from rest, every point of a connected free space can reach the target). The tests,
-cheapest first:
+field, and the target is reachable from there (from rest, every point of a connected free
+space can reach the target). The tests, cheapest first:
 
+0. **geometry** (`unreachable_reason`, below): the target lies inside the boxes, or in a
+   piece of the free space that the start's piece does not meet (exact, in milliseconds);
 1. **wall**: per axis, full braking from v stops v²/(2 u_max) further on; past the field's
    edge there is no way out (exact);
 2. **brake**: deadbeat braking on both axes (`DoubleIntegrator.brake_inputs`) is checked
@@ -20,6 +22,21 @@ cheapest first:
 Reachable-set arguments after Mitchell, Bayen & Tomlin, "A time-dependent Hamilton-Jacobi
 formulation of reachable sets" (IEEE TAC 2005), specialised to the per-axis double
 integrator, whose reachable positions at time t form an interval per axis.
+
+The geometric test: positions move continuously, so a plan exists only if the start and
+some point of the target box lie in one connected piece of the free space: the field minus
+the closed boxes (inflated by the margin being asked about). With axis-aligned boxes this
+is decided exactly on the cell decomposition that the boxes' own edges induce (the
+"rectangular decomposition" of Lozano-Pérez, "Spatial planning: a configuration space
+approach", IEEE Trans. Computers 1983): every cell between consecutive edge coordinates is
+wholly inside some box or wholly free, and two free cells sharing an edge are joined (the
+closed boxes cannot leave a path through a corner point alone), so the 4-connected
+components of the free cells (`scipy.ndimage.label`) are those of the free space. A box
+that touches no other box and not the field's edge cannot disconnect anything (removing a
+disc from a connected open set leaves it connected), so only touching boxes are drawn: on
+fields with separated boxes there is no grid at all. Beyond 2 million cells the grid is
+uniform instead, with only the cells wholly inside one box blocked: an over-approximation
+of the free space, so "not reachable" remains a proof.
 """
 
 from __future__ import annotations
@@ -29,8 +46,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ras_mav.model import Problem
+from ras_mav.model import Box, Problem
 from ras_mav.planning.milp import solve_horizon
+
+_MAX_CELLS = 2_000_000  # above this, the connectivity grid is uniform (conservative)
 
 
 @dataclass
@@ -39,13 +58,16 @@ class Feasibility:
 
     status: str
     reason: str
-    test: str  # which test decided: wall, brake, box, milp
+    test: str  # which test decided: geometry, wall, brake, box, milp
     escape: np.ndarray | None = None
 
 
 def classify(problem: Problem, milp_time_limit_s: float = 5.0) -> Feasibility:
     """Classify problem.x0 at zero margin (the caller checks the start is valid)."""
     p = problem.with_margin(0.0)
+    geo = unreachable_reason(p)
+    if geo:
+        return Feasibility("infeasible", geo, "geometry")
     dyn, f = p.dynamics, p.field
     x0 = np.asarray(p.x0, float)
     a = dyn.u_max
@@ -119,3 +141,140 @@ def _reach(v: float, t: float, a: float, vmax: float) -> float:
     if t <= t1:
         return v * t + 0.5 * a * t * t
     return v * t1 + 0.5 * a * t1 * t1 + vmax * (t - t1)
+
+
+def unreachable_reason(problem: Problem) -> str | None:
+    """Why no path reaches the target at the problem's margin, or None (a path may exist).
+
+    "target inside box 2", "target covered by boxes 1, 4", "target not reachable: enclosed
+    by boxes 1, 3, 4" (the piece of free space the target lies in, and its walls), or
+    "... start enclosed by ..." when the start's piece is the smaller one. The caller has
+    checked that the start is in the field and outside every (inflated) box.
+    """
+    f = problem.field
+    boxes = np.array([b.bounds for b in problem.planning_boxes], float).reshape(-1, 4)
+    t = problem.target.box
+    tb = (max(t.x_lo, f.x_lo), min(t.x_hi, f.x_hi), max(t.y_lo, f.y_lo), min(t.y_hi, f.y_hi))
+    if tb[0] > tb[1] or tb[2] > tb[3]:
+        return "target box lies outside the field"
+    covered = _cover_reason(boxes, tb)
+    if covered:
+        return covered
+    walls = np.nonzero(_touching(boxes, f))[0]
+    if len(walls) == 0:
+        return None
+    return _enclosure_reason(boxes, walls, f, tb, (float(problem.x0[0]), float(problem.x0[2])))
+
+
+def _touching(boxes: np.ndarray, f: Box) -> np.ndarray:
+    """(B,) bool: boxes that touch or overlap another box or the field's edge."""
+    edge = ((boxes[:, 0] <= f.x_lo) | (boxes[:, 1] >= f.x_hi)
+            | (boxes[:, 2] <= f.y_lo) | (boxes[:, 3] >= f.y_hi))
+    inside = ((boxes[:, 1] >= f.x_lo) & (boxes[:, 0] <= f.x_hi)
+              & (boxes[:, 3] >= f.y_lo) & (boxes[:, 2] <= f.y_hi))
+    out = edge & inside
+    order = np.argsort(boxes[:, 0])
+    b = boxes[order]
+    for i in range(len(b)):  # sweep in x: the boxes after i that start before i ends
+        j = int(np.searchsorted(b[:, 0], b[i, 1], side="right"))
+        if j <= i + 1:
+            continue
+        cand = b[i + 1:j]
+        meet = (cand[:, 2] <= b[i, 3]) & (cand[:, 3] >= b[i, 2])
+        if meet.any():
+            out[order[i]] = True
+            out[order[i + 1:j][meet]] = True
+    return out & inside
+
+
+def _cover_reason(boxes: np.ndarray, tb: tuple[float, float, float, float]) -> str | None:
+    """'target inside box i' / 'target covered by boxes ...' when no point of it is free."""
+    meet = ((boxes[:, 1] >= tb[0]) & (boxes[:, 0] <= tb[1])
+            & (boxes[:, 3] >= tb[2]) & (boxes[:, 2] <= tb[3]))
+    idx = np.nonzero(meet)[0]
+    if len(idx) == 0:
+        return None
+    b = boxes[idx]
+    whole = ((b[:, 0] <= tb[0]) & (b[:, 1] >= tb[1]) & (b[:, 2] <= tb[2]) & (b[:, 3] >= tb[3]))
+    if whole.any():
+        return f"target inside box {int(idx[np.argmax(whole)])}"
+    xs = np.unique(np.clip(np.concatenate([b[:, :2].ravel(), tb[:2]]), tb[0], tb[1]))
+    ys = np.unique(np.clip(np.concatenate([b[:, 2:].ravel(), tb[2:]]), tb[2], tb[3]))
+    if len(xs) < 2 or len(ys) < 2 or not _cells(b, xs, ys).all():
+        return None
+    return "target covered by boxes " + ", ".join(str(int(i)) for i in idx)
+
+
+def _cells(boxes: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """(len(xs) - 1, len(ys) - 1) bool: the grid cells that lie wholly inside some box."""
+    out = np.zeros((len(xs) - 1, len(ys) - 1), bool)
+    i0 = np.searchsorted(xs, boxes[:, 0], side="left")
+    i1 = np.searchsorted(xs, boxes[:, 1], side="right") - 1
+    j0 = np.searchsorted(ys, boxes[:, 2], side="left")
+    j1 = np.searchsorted(ys, boxes[:, 3], side="right") - 1
+    for k in range(len(boxes)):
+        out[i0[k]:i1[k], j0[k]:j1[k]] = True
+    return out
+
+
+def _grid(wb: np.ndarray, f: Box, tb: tuple[float, float, float, float],
+          start: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(xs, ys, exact): the boxes' own edge coordinates when the grid stays small, else a
+    uniform grid of about _MAX_CELLS cells (conservative: only cells wholly inside a box
+    count as blocked, so "unreachable" stays a proof, though a thin wall may be missed)."""
+    xs = np.unique(np.clip(np.concatenate([wb[:, :2].ravel(), [f.x_lo, f.x_hi, tb[0], tb[1],
+                                                               start[0]]]), f.x_lo, f.x_hi))
+    ys = np.unique(np.clip(np.concatenate([wb[:, 2:].ravel(), [f.y_lo, f.y_hi, tb[2], tb[3],
+                                                               start[1]]]), f.y_lo, f.y_hi))
+    if (len(xs) - 1) * (len(ys) - 1) <= _MAX_CELLS:
+        return xs, ys, True
+    w, h = f.x_hi - f.x_lo, f.y_hi - f.y_lo
+    k = math.sqrt(_MAX_CELLS / max(w * h, 1e-12))
+    nx, ny = max(int(w * k), 1), max(int(h * k), 1)
+    return np.linspace(f.x_lo, f.x_hi, nx + 1), np.linspace(f.y_lo, f.y_hi, ny + 1), False
+
+
+def _enclosure_reason(boxes: np.ndarray, walls: np.ndarray, f: Box,
+                      tb: tuple[float, float, float, float],
+                      start: tuple[float, float]) -> str | None:
+    from scipy import ndimage  # lazy: keeps importing the planners cheap
+
+    wb = boxes[walls].copy()
+    thin = 1e-9  # a zero-width box still blocks: it is given a sliver of width
+    wb[:, 1] = np.maximum(wb[:, 1], wb[:, 0] + thin)
+    wb[:, 3] = np.maximum(wb[:, 3], wb[:, 2] + thin)
+    xs, ys, _ = _grid(wb, f, tb, start)
+    covered = _cells(wb, xs, ys)
+    labels, _ = ndimage.label(~covered)
+
+    def cell(v: float, grid: np.ndarray) -> int:
+        return int(np.clip(np.searchsorted(grid, v, side="right") - 1, 0, len(grid) - 2))
+
+    s = labels[cell(start[0], xs), cell(start[1], ys)]
+    ti0, ti1 = cell(tb[0], xs), int(np.searchsorted(xs, tb[1], side="left"))
+    tj0, tj1 = cell(tb[2], ys), int(np.searchsorted(ys, tb[3], side="left"))
+    target_labels = np.unique(labels[ti0:max(ti1, ti0 + 1), tj0:max(tj1, tj0 + 1)])
+    target_labels = target_labels[target_labels > 0]
+    if s == 0 or s in target_labels or len(target_labels) == 0:
+        return None  # reachable, or not decidable on this grid
+    target_piece = np.isin(labels, target_labels)
+    start_piece = labels == s
+    area_t, area_s = _area(target_piece, xs, ys), _area(start_piece, xs, ys)
+    piece, who = (start_piece, "start ") if area_s < area_t else (target_piece, "")
+    near = ndimage.binary_dilation(piece) & covered
+    i0 = np.searchsorted(xs, wb[:, 0], side="left")
+    i1 = np.searchsorted(xs, wb[:, 1], side="right") - 1
+    j0 = np.searchsorted(ys, wb[:, 2], side="left")
+    j1 = np.searchsorted(ys, wb[:, 3], side="right") - 1
+    enclosing = [int(walls[k]) for k in range(len(wb))
+                 if near[i0[k]:i1[k], j0[k]:j1[k]].any()]
+    edge = bool(piece[0].any() or piece[-1].any() or piece[:, 0].any() or piece[:, -1].any())
+    names = ", ".join(str(i) for i in sorted(enclosing))
+    what = f"boxes {names}" if len(enclosing) > 1 else f"box {names}"
+    return f"target not reachable: {who}enclosed by {what}" + (" and the field's edge"
+                                                                 if edge else "")
+
+
+def _area(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> float:
+    """Area of the cells of a mask."""
+    return float(np.diff(xs) @ mask @ np.diff(ys))

@@ -106,7 +106,8 @@ def solve(
     coast = params.coast_s if params.contingency else None
     plan, used, how, lps = None, 0.0, "", 0
     solver = AxisLpSolver()  # one HiGHS instance for every LP of this plan
-    for m, pm in margin_ladder(problem, preferred):
+    skipped: dict[float, str] = {}
+    for m, pm in margin_ladder(problem, preferred, skipped):
         if stop.expired(0):
             break
         plan, how, n_lp = lp_plan(pm, params, feas.escape, coast, solver)
@@ -134,11 +135,12 @@ def solve(
         return PlanResult(PlanStatus.TIMEOUT, None, None, stats,
                           "no plan found within the step and time limits")
     stats.update(margin_used=used, margin_preferred=preferred, method=how,
+                 margins_skipped={f"{m:g}": why for m, why in skipped.items()},
                  n_steps=plan.n_steps, contingency_fraction=fracs[0] if fracs else None,
                  contingency_fraction_after_start=fracs[1] if fracs else None)
     plan.planner, plan.params = NAME, asdict(params)
     plan.stats = {**plan.stats, **stats}
-    note = margin_note(used, preferred)
+    note = margin_note(used, preferred, skipped)
     if fracs is not None:
         note += ", " + contingency.note(fracs)
     return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,

@@ -29,6 +29,7 @@ from ras_mav.planning.base import (
     StopCondition,
     start_problem,
 )
+from ras_mav.planning.feasibility import unreachable_reason
 from ras_mav.planning.tree import PlannerTree
 
 NAME = "rrt-paper"
@@ -70,6 +71,10 @@ def solve(
     reason = start_problem(problem)
     if reason:
         return PlanResult(PlanStatus.INVALID_START, None, message=reason)
+    geometry = unreachable_reason(problem.with_margin(0.0))
+    if geometry:  # no path at all: say so instead of sampling until the limit
+        return PlanResult(PlanStatus.INFEASIBLE, None, None, {"feasibility": "geometry"},
+                          geometry)
 
     dyn, tgt = problem.dynamics, problem.target.box
     tau, u_max, v_max = dyn.tau_s, dyn.u_max, dyn.v_max
