@@ -175,12 +175,14 @@ def check_trajectory(
     mask = np.concatenate([out[:-1] | out_between, out[-1:]])
     first("domain", mask, "position leaves the field")
 
+    boxes = _box_array(problem.unsafe)
     in_box = np.zeros(len(states), bool)
     hits = np.zeros(len(inputs), bool)
-    for box in problem.unsafe:
-        in_box |= ((pos[:, 0] >= box.x_lo) & (pos[:, 0] <= box.x_hi)
-                   & (pos[:, 1] >= box.y_lo) & (pos[:, 1] <= box.y_hi))
-        hits |= _steps_meet_box(states, inputs, tau_s, box)
+    for rows, _cols in _pairs(pos, pos, boxes, 0.0):  # samples inside a closed box
+        in_box[rows] = True
+    for k, j in _step_box_pairs(lo, hi, boxes):  # steps whose range meets a box: exact test
+        if not hits[k] and _step_meets_box(states[k], inputs[k], tau_s, boxes[j]):
+            hits[k] = True
     first("avoid_samples", in_box, "sample inside an unsafe box")
     first("avoid_between", hits, "path between samples {k} and {k}+1 touches an unsafe box")
 
@@ -224,9 +226,7 @@ def check_trajectory(
         else:
             checks["stay"] = Check("stay", True, detail="ends at rest inside the target")
 
-    clear_s = _clearance(pos, problem.unsafe)
-    dense = _dense_positions(states, inputs, tau_s)
-    clear_d = min(clear_s, _clearance(dense, problem.unsafe))
+    clear_s, clear_d = _clearances(states, inputs, tau_s, lo, hi, boxes)
     return Verdict(checks, problem.avoid, clear_d, clear_s, reach_idx)
 
 
@@ -246,18 +246,45 @@ def _step_ranges(states: np.ndarray, inputs: np.ndarray, tau: float):
     return lo, hi
 
 
-def _steps_meet_box(states: np.ndarray, inputs: np.ndarray, tau: float, box: Box) -> np.ndarray:
-    """Per step: do the time sets {t: x(t) in [x_lo, x_hi]} and {t: y(t) in ...} meet?"""
-    out = np.zeros(len(inputs), bool)
-    for k in range(len(inputs)):
-        px, vx, py, vy = states[k]
-        ux, uy = inputs[k]
-        ix = _inside_intervals(px, vx, ux, box.x_lo, box.x_hi, tau)
-        if not ix:
-            continue
-        iy = _inside_intervals(py, vy, uy, box.y_lo, box.y_hi, tau)
-        out[k] = any(max(a0, b0) <= min(a1, b1) + 1e-12 for a0, a1 in ix for b0, b1 in iy)
-    return out
+_CHUNK = 1 << 21  # (rows x boxes) elements per vectorised block: bounded memory
+
+
+def _box_array(boxes: tuple[Box, ...]) -> np.ndarray:
+    """(B, 4) bounds x_lo, x_hi, y_lo, y_hi."""
+    return np.array([b.bounds for b in boxes], float).reshape(-1, 4)
+
+
+def _pairs(lo: np.ndarray, hi: np.ndarray, boxes: np.ndarray, pad: float):
+    """Blocks of (row indices, box indices) where the range [lo, hi] (R, 2) meets a box
+    grown by pad: the spatial filter that keeps every exact test local."""
+    if len(boxes) == 0:
+        return
+    step = max(1, _CHUNK // len(boxes))
+    for r0 in range(0, len(lo), step):
+        a, b = lo[r0:r0 + step, None, :], hi[r0:r0 + step, None, :]
+        bx = boxes[None, :, :]
+        meet = ((b[..., 0] >= bx[..., 0] - pad) & (a[..., 0] <= bx[..., 1] + pad)
+                & (b[..., 1] >= bx[..., 2] - pad) & (a[..., 1] <= bx[..., 3] + pad))
+        rows, cols = np.nonzero(meet)
+        if len(rows):
+            yield rows + r0, cols
+
+
+def _step_box_pairs(lo: np.ndarray, hi: np.ndarray, boxes: np.ndarray):
+    """(step, box) pairs whose step's position range meets the box (1e-12 slack)."""
+    for rows, cols in _pairs(lo, hi, boxes, 1e-12):
+        yield from zip(rows.tolist(), cols.tolist())
+
+
+def _step_meets_box(x: np.ndarray, u: np.ndarray, tau: float, box: np.ndarray) -> bool:
+    """Do the time sets {t: x(t) in [x_lo, x_hi]} and {t: y(t) in [y_lo, y_hi]} meet?"""
+    px, vx, py, vy = (float(c) for c in x)
+    ux, uy = float(u[0]), float(u[1])
+    ix = _inside_intervals(px, vx, ux, float(box[0]), float(box[1]), tau)
+    if not ix:
+        return False
+    iy = _inside_intervals(py, vy, uy, float(box[2]), float(box[3]), tau)
+    return any(max(a0, b0) <= min(a1, b1) + 1e-12 for a0, a1 in ix for b0, b1 in iy)
 
 
 def _inside_intervals(p: float, v: float, u: float, lo: float, hi: float, tau: float):
@@ -298,7 +325,37 @@ def _dense_positions(states: np.ndarray, inputs: np.ndarray, tau: float) -> np.n
     return pts.reshape(-1, 2)
 
 
-def _clearance(pos: np.ndarray, boxes: tuple[Box, ...]) -> float:
-    if not boxes or len(pos) == 0:
-        return math.inf
-    return float(min(np.min(b.distances(pos)) for b in boxes))
+def _distances(p: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """Euclidean distance of positions p (M, 2) to one box (0 on or inside it)."""
+    dx = np.maximum(np.maximum(box[0] - p[:, 0], p[:, 0] - box[1]), 0.0)
+    dy = np.maximum(np.maximum(box[2] - p[:, 1], p[:, 1] - box[3]), 0.0)
+    return np.hypot(dx, dy)
+
+
+def _clearances(states: np.ndarray, inputs: np.ndarray, tau: float, lo: np.ndarray,
+                hi: np.ndarray, boxes: np.ndarray) -> tuple[float, float]:
+    """(smallest distance of the samples to a box, of the path: samples and between).
+
+    Only boxes within the samples' clearance plus the longest step of the path can be
+    nearer to a point between samples, so only those are measured densely.
+    """
+    pos = states[:, [0, 2]]
+    if len(boxes) == 0 or len(pos) == 0:
+        return math.inf, math.inf
+    step = max(1, _CHUNK // len(boxes))
+    per_box = np.full(len(boxes), math.inf)
+    for r0 in range(0, len(pos), step):
+        q = pos[r0:r0 + step]
+        dx = np.maximum(np.maximum(boxes[None, :, 0] - q[:, None, 0],
+                                   q[:, None, 0] - boxes[None, :, 1]), 0.0)
+        dy = np.maximum(np.maximum(boxes[None, :, 2] - q[:, None, 1],
+                                   q[:, None, 1] - boxes[None, :, 3]), 0.0)
+        per_box = np.minimum(per_box, np.hypot(dx, dy).min(axis=0))
+    clear_s = float(per_box.min())
+    if len(inputs) == 0:
+        return clear_s, clear_s
+    reach = float(np.max(np.hypot(*(hi - lo).T))) if len(lo) else 0.0
+    dense = _dense_positions(states, inputs, tau)
+    near = np.nonzero(per_box <= clear_s + reach + 1e-9)[0]
+    clear_d = min([clear_s, *(float(np.min(_distances(dense, boxes[j]))) for j in near)])
+    return clear_s, clear_d

@@ -102,14 +102,15 @@ class PlannerSpec(Generic[P]):
 MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin, tried in turn
 
 
-def margin_ladder(problem: Problem, preferred: float,
-                  skipped: dict[float, str] | None = None) -> Iterator[tuple[float, Problem]]:
+def margin_ladder(problem: Problem, preferred: float, skipped: dict[float, str] | None = None,
+                  extra: float = 0.0) -> Iterator[tuple[float, Problem]]:
     """(margin, problem at that margin), largest first, skipping margins proven useless.
 
     A margin m is skipped without a search when the start is closer than m to a box (every
     plan begins there), or when the boxes inflated by m wall the target off from the start
-    (`feasibility.unreachable_reason`, exact and fast); `skipped` collects why. Margin 0 is
-    always offered (its infeasibility is the classifier's to prove).
+    (`feasibility.unreachable_reason`, exact and fast; `extra`: the planner's own clearance
+    on top of the margin, so that only the passages its paths can use count); `skipped`
+    collects why. Margin 0 is always offered (its infeasibility is the classifier's to prove).
     """
     from ras_mav.planning.feasibility import unreachable_reason  # it imports the MILP model
 
@@ -118,7 +119,9 @@ def margin_ladder(problem: Problem, preferred: float,
         why = None
         if m > 0:
             why = ("the start is closer than that to a box" if not pm.state_valid(pm.x0)
-                   else unreachable_reason(pm))
+                   else unreachable_reason(pm, extra))
+            if why and extra > 0 and not why.startswith("the start"):
+                why += f" (boxes inflated by {m + extra:.4g})"
         if why:
             if skipped is not None:
                 skipped[m] = why

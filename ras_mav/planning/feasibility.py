@@ -143,8 +143,11 @@ def _reach(v: float, t: float, a: float, vmax: float) -> float:
     return v * t1 + 0.5 * a * t1 * t1 + vmax * (t - t1)
 
 
-def unreachable_reason(problem: Problem) -> str | None:
+def unreachable_reason(problem: Problem, extra: float = 0.0) -> str | None:
     """Why no path reaches the target at the problem's margin, or None (a path may exist).
+
+    extra: inflate the boxes by this much more (a planner's own clearance on top of the
+    margin, e.g. route-lp's `route.route_clearance`), so that the answer is about its paths.
 
     "target inside box 2", "target covered by boxes 1, 4", "target not reachable: enclosed
     by boxes 1, 3, 4" (the piece of free space the target lies in, and its walls), or
@@ -153,6 +156,7 @@ def unreachable_reason(problem: Problem) -> str | None:
     """
     f = problem.field
     boxes = np.array([b.bounds for b in problem.planning_boxes], float).reshape(-1, 4)
+    boxes += np.array([-extra, extra, -extra, extra])
     t = problem.target.box
     tb = (max(t.x_lo, f.x_lo), min(t.x_hi, f.x_hi), max(t.y_lo, f.y_lo), min(t.y_hi, f.y_hi))
     if tb[0] > tb[1] or tb[2] > tb[3]:

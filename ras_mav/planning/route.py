@@ -34,6 +34,8 @@ _SLACK = 1e-6  # the solver slack of milp.py, kept inside every bound
 _NODE_OFFSET = 0.02  # route nodes sit this far outside the inflated corners (field units)
 _TIE = 0.05  # weight of the Euclidean length in an edge's cost
 _CACHE_SIZE = 32
+_FULL_GRAPH_NODES = 200  # up to this many nodes, every visible pair is an edge
+_NEIGHBOURS = 80  # above it, about this many nodes around each are candidates
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,15 @@ class Geometry:
     adj: tuple[tuple[tuple[int, float], ...], ...]  # per node: (neighbour, cost)
     goal_link: tuple[tuple[np.ndarray, float] | None, ...]  # per node: goal point and cost
     box_array: np.ndarray  # (B, 4) the inflated boxes' bounds, for vectorised tests
+    radius: float = math.inf  # nodes are joined within this L-infinity distance
+
+
+def route_clearance(dynamics: DoubleIntegrator) -> float:
+    """How much further than the margin a route keeps from every box, at least: the chord
+    gap and the solver slack, plus half the node offset, since two boxes' nodes need
+    _NODE_OFFSET between their inflated faces. So a passage between two boxes carries a
+    route at margin m iff it is at least 2 (m + route_clearance) wide (the margin rule)."""
+    return dynamics.u_max * dynamics.tau_s**2 / 8.0 + _SLACK + 0.5 * _NODE_OFFSET
 
 
 @dataclass(frozen=True)
@@ -89,27 +100,128 @@ def _build(key: GeometryKey) -> Geometry:
     field_in = Box(f.x_lo + gap, f.x_hi - gap, f.y_lo + gap, f.y_hi - gap)
     t = key.target.box
     goal = Box(t.x_lo + gap, t.x_hi - gap, t.y_lo + gap, t.y_hi - gap)
-    pts = []
-    off = _NODE_OFFSET
-    for b in boxes:
-        for x in (b.x_lo - off, b.x_hi + off):
-            for y in (b.y_lo - off, b.y_hi + off):
-                inside_field = field_in.x_lo <= x <= field_in.x_hi and \
-                    field_in.y_lo <= y <= field_in.y_hi
-                if inside_field and not any(_inside(c, x, y) for c in boxes):
-                    pts.append((x, y))
-    nodes = np.array(pts, float).reshape(-1, 2)
-    m = len(nodes)
-    adj: list[list[tuple[int, float]]] = [[] for _ in range(m)]
-    for i in range(m):
-        for j in range(i + 1, m):
-            if segment_free(boxes, nodes[i], nodes[j]):
-                c = _cost(nodes[i], nodes[j])
-                adj[i].append((j, c))
-                adj[j].append((i, c))
-    links = tuple(_goal_link(boxes, goal, p) for p in nodes)
     box_array = np.array([bx.bounds for bx in boxes], float).reshape(-1, 4)
-    return Geometry(boxes, field_in, goal, nodes, tuple(tuple(a) for a in adj), links, box_array)
+    nodes = _corner_nodes(box_array, field_in)
+    m = len(nodes)
+    radius = _neighbour_radius(m, field_in)
+    adj: list[list[tuple[int, float]]] = [[] for _ in range(m)]
+    ii, jj = _pairs(nodes, radius)
+    free = segments_free(box_array, nodes[ii], nodes[jj])
+    ii, jj = ii[free], jj[free]
+    dxy = np.abs(nodes[jj] - nodes[ii])
+    costs = np.max(dxy, axis=1) + _TIE * np.hypot(dxy[:, 0], dxy[:, 1])  # as _cost
+    for i, j, c in zip(ii.tolist(), jj.tolist(), costs.tolist()):
+        adj[i].append((j, c))
+        adj[j].append((i, c))
+    links = _goal_links(box_array, goal, nodes, radius)
+    return Geometry(boxes, field_in, goal, nodes, tuple(tuple(a) for a in adj), links, box_array,
+                    radius)
+
+
+def _corner_nodes(b: np.ndarray, field_in: Box) -> np.ndarray:
+    """(M, 2): the inflated boxes' corners pushed out by _NODE_OFFSET, inside the field and
+    outside every box (in the boxes' order, corner by corner)."""
+    off = _NODE_OFFSET
+    xs = np.stack([b[:, 0] - off, b[:, 1] + off], axis=1)  # (B, 2)
+    ys = np.stack([b[:, 2] - off, b[:, 3] + off], axis=1)
+    pts = np.stack([np.repeat(xs, 2, axis=1), np.tile(ys, (1, 2))], axis=2).reshape(-1, 2)
+    keep = ((pts[:, 0] >= field_in.x_lo) & (pts[:, 0] <= field_in.x_hi)
+            & (pts[:, 1] >= field_in.y_lo) & (pts[:, 1] <= field_in.y_hi))
+    for lo in range(0, len(pts), 2048):  # chunks keep the (points, boxes) test small
+        q = pts[lo:lo + 2048]
+        inside = ((b[None, :, 0] < q[:, None, 0]) & (q[:, None, 0] < b[None, :, 1])
+                  & (b[None, :, 2] < q[:, None, 1]) & (q[:, None, 1] < b[None, :, 3]))
+        keep[lo:lo + 2048] &= ~inside.any(axis=1)
+    return pts[keep]
+
+
+def _neighbour_radius(m: int, field_in: Box) -> float:
+    """L-infinity radius within which nodes are joined: every pair on small fields (the
+    exact visibility graph); on large ones about _NEIGHBOURS nodes around each (a sparse
+    visibility graph: long free runs become chains of short edges)."""
+    if m <= _FULL_GRAPH_NODES:
+        return math.inf
+    area = max((field_in.x_hi - field_in.x_lo) * (field_in.y_hi - field_in.y_lo), 1e-12)
+    return 0.5 * math.sqrt(_NEIGHBOURS * area / m)
+
+
+def _pairs(nodes: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs i < j of the nodes within `radius` (L-infinity) of each other."""
+    m = len(nodes)
+    if not math.isfinite(radius):
+        ii, jj = np.triu_indices(m, 1)
+        return ii, jj
+    from scipy.spatial import cKDTree  # lazy: keeps importing the planners cheap
+
+    pairs = cKDTree(nodes).query_pairs(radius, p=np.inf, output_type="ndarray")
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    return pairs[:, 0], pairs[:, 1]
+
+
+def segments_free(b: np.ndarray, a: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """(K,) bool: does segment a[k]-e[k] miss the interior of every box b (B, 4)?
+
+    Liang-Barsky clipping, vectorised; segments are bucketed by their midpoint on a grid so
+    that each bucket is tested only against the boxes that can reach it.
+    """
+    k = len(a)
+    out = np.ones(k, bool)
+    if k == 0 or len(b) == 0:
+        return out
+    lo, hi = np.minimum(a, e), np.maximum(a, e)
+    span = float(np.max(hi - lo)) if k else 0.0
+    extent = np.ptp(np.concatenate([a, e]), axis=0)
+    cell = max(span, float(np.max(extent)) / 64.0, 1e-9)
+    mid = 0.5 * (lo + hi)
+    origin = mid.min(axis=0)
+    cx = np.floor((mid - origin) / cell).astype(np.int64)
+    key = cx[:, 0] * (int(cx[:, 1].max()) + 1) + cx[:, 1]
+    order = np.argsort(key, kind="stable")
+    uniq, starts = np.unique(key[order], return_index=True)
+    ends = np.append(starts[1:], k)
+    for s0, s1 in zip(starts.tolist(), ends.tolist()):
+        idx = order[s0:s1]
+        blo, bhi = lo[idx].min(axis=0), hi[idx].max(axis=0)
+        near = ((b[:, 1] > blo[0]) & (b[:, 0] < bhi[0]) & (b[:, 3] > blo[1])
+                & (b[:, 2] < bhi[1]))
+        if not near.any():
+            continue
+        nb = b[near]
+        for c0 in range(0, len(idx), max(1, 2_000_000 // len(nb))):
+            sub = idx[c0:c0 + max(1, 2_000_000 // len(nb))]
+            out[sub] = ~_hits(a[sub], e[sub], nb).any(axis=1)
+    return out
+
+
+def _hits(a: np.ndarray, e: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(K, B) bool: segment k meets the interior of box j (the test of `segment_free`)."""
+    ax, ay = a[:, 0:1], a[:, 1:2]
+    dx, dy = e[:, 0:1] - ax, e[:, 1:2] - ay
+    t0 = np.zeros((len(a), len(b)))
+    t1 = np.ones((len(a), len(b)))
+    miss = np.zeros((len(a), len(b)), bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for p, q in ((-dx, ax - b[None, :, 0]), (dx, b[None, :, 1] - ax),
+                     (-dy, ay - b[None, :, 2]), (dy, b[None, :, 3] - ay)):
+            p = np.broadcast_to(p, q.shape)
+            par = p == 0.0
+            miss |= par & (q <= 1e-12)
+            r = q / np.where(par, 1.0, p)
+            t0 = np.where(~par & (p < 0), np.maximum(t0, r), t0)
+            t1 = np.where(~par & (p > 0), np.minimum(t1, r), t1)
+    return ~miss & (t0 < t1 - 1e-12)
+
+
+def _goal_links(b: np.ndarray, goal: Box, nodes: np.ndarray, radius: float
+                ) -> tuple[tuple[np.ndarray, float] | None, ...]:
+    """Per node: its nearest goal point and the cost there, when the segment is free (only
+    nodes within `radius` of the goal box are linked: the others reach it through them)."""
+    q = np.stack([np.clip(nodes[:, 0], goal.x_lo, goal.x_hi),
+                  np.clip(nodes[:, 1], goal.y_lo, goal.y_hi)], axis=1).reshape(-1, 2)
+    near = np.max(np.abs(q - nodes), axis=1) <= radius if len(nodes) else np.zeros(0, bool)
+    free = np.zeros(len(nodes), bool)
+    free[near] = segments_free(b, nodes[near], q[near])
+    return tuple((q[i], _cost(nodes[i], q[i])) if free[i] else None for i in range(len(nodes)))
 
 
 def _inside(b: Box, x: float, y: float) -> bool:
@@ -163,10 +275,14 @@ def route(geo: Geometry, start_xy: np.ndarray) -> np.ndarray | None:
     dist = [math.inf] * m
     prev = [-1] * m
     heap: list[tuple[float, int]] = []
-    for j in range(m):
-        if segment_free(geo.boxes, s, geo.nodes[j]):
-            dist[j] = _cost(s, geo.nodes[j])
-            heapq.heappush(heap, (dist[j], j))
+    cand = np.arange(m)
+    if math.isfinite(geo.radius) and m:
+        within = np.max(np.abs(geo.nodes - s), axis=1) <= geo.radius
+        cand = cand[within] if within.any() else cand
+    seen = segments_free(geo.box_array, np.tile(s, (len(cand), 1)), geo.nodes[cand])
+    for j in cand[seen].tolist():
+        dist[j] = _cost(s, geo.nodes[j])
+        heapq.heappush(heap, (dist[j], j))
     done = [False] * m
     while heap:
         d, i = heapq.heappop(heap)

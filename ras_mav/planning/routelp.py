@@ -54,12 +54,13 @@ from ras_mav.planning.route import (
     axis_bounds,
     geometry,
     route,
+    route_clearance,
     stop_bounds,
     timed_points,
 )
 
 NAME = "route-lp"
-_CONTINGENCY_UP = 6  # extra upward horizons with contingency (strides reach ~ +60 steps)
+_CONTINGENCY_UP = 1  # extra upward horizon with contingency (strides reach +128 steps)
 
 
 @dataclass(frozen=True)
@@ -68,8 +69,9 @@ class RouteLpParams(PlannerParams):
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
     #                               mission's [avoid] margin (problem.margin)
-    max_up: int = 6  # LP horizons tried above the first estimate (growing strides: up
-    #                  to 16 steps above it, then bisected back), >= 0
+    max_up: int = 6  # LP horizons tried above the first estimate (doubling strides of
+    #                  max(1, N0 // 100) steps: up to 64 strides above it, then bisected
+    #                  back), >= 0
     max_down: int = 6  # LP horizons tried below a feasible one, >= 0
     estimate_scale: float = 1.0  # first horizon = scale * route time estimate, > 0
     use_cache: bool = True  # reuse the route geometry of a geometry seen before
@@ -107,7 +109,8 @@ def solve(
     plan, used, how, lps = None, 0.0, "", 0
     solver = AxisLpSolver()  # one HiGHS instance for every LP of this plan
     skipped: dict[float, str] = {}
-    for m, pm in margin_ladder(problem, preferred, skipped):
+    extra = route_clearance(problem.dynamics)
+    for m, pm in margin_ladder(problem, preferred, skipped, extra):
         if stop.expired(0):
             break
         plan, how, n_lp = lp_plan(pm, params, feas.escape, coast, solver)
@@ -241,11 +244,12 @@ def lp_inputs(
 
     best, n, bad = None, n0, n0 - 1
     max_up = params.max_up if coast_s is None else params.max_up + _CONTINGENCY_UP
-    for i in range(max_up + 1):  # upward, in growing strides: 1, 1, 2, 3, 4, ...
+    base = max(1, n0 // 100)  # long routes miss their estimate by a fraction, not a count
+    for i in range(max_up + 1):  # upward, in doubling strides: 1, 1, 2, 4, 8, ... (x base)
         best = attempt(n)
         if best is not None:
             break
-        bad, n = n, n + max(1, i)
+        bad, n = n, n + base * (1 if i < 2 else 2 ** (i - 1))
     if best is None:
         return None, count
     while n - bad > 1:  # bisect back between the last refuted horizon and the feasible one
