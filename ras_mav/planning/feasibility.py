@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -221,21 +222,49 @@ def _cells(boxes: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     return out
 
 
-def _grid(wb: np.ndarray, f: Box, tb: tuple[float, float, float, float],
-          start: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, bool]:
+def _grid(wb: np.ndarray, f: Box, tb: tuple[float, float, float, float]
+          ) -> tuple[np.ndarray, np.ndarray, bool]:
     """(xs, ys, exact): the boxes' own edge coordinates when the grid stays small, else a
     uniform grid of about _MAX_CELLS cells (conservative: only cells wholly inside a box
     count as blocked, so "unreachable" stays a proof, though a thin wall may be missed)."""
-    xs = np.unique(np.clip(np.concatenate([wb[:, :2].ravel(), [f.x_lo, f.x_hi, tb[0], tb[1],
-                                                               start[0]]]), f.x_lo, f.x_hi))
-    ys = np.unique(np.clip(np.concatenate([wb[:, 2:].ravel(), [f.y_lo, f.y_hi, tb[2], tb[3],
-                                                               start[1]]]), f.y_lo, f.y_hi))
+    xs = np.unique(np.clip(np.concatenate([wb[:, :2].ravel(), [f.x_lo, f.x_hi, tb[0], tb[1]]]),
+                           f.x_lo, f.x_hi))
+    ys = np.unique(np.clip(np.concatenate([wb[:, 2:].ravel(), [f.y_lo, f.y_hi, tb[2], tb[3]]]),
+                           f.y_lo, f.y_hi))
     if (len(xs) - 1) * (len(ys) - 1) <= _MAX_CELLS:
         return xs, ys, True
     w, h = f.x_hi - f.x_lo, f.y_hi - f.y_lo
     k = math.sqrt(_MAX_CELLS / max(w * h, 1e-12))
     nx, ny = max(int(w * k), 1), max(int(h * k), 1)
     return np.linspace(f.x_lo, f.x_hi, nx + 1), np.linspace(f.y_lo, f.y_hi, ny + 1), False
+
+
+def _cell(v: float, grid: np.ndarray) -> int:
+    """The grid cell whose closure holds coordinate v (the right one on a line)."""
+    return int(np.clip(np.searchsorted(grid, v, side="right") - 1, 0, len(grid) - 2))
+
+
+@lru_cache(maxsize=64)
+def _pieces(key: tuple[tuple[float, ...], tuple[float, ...], bytes]
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(xs, ys, covered cells, piece labels, the labels of the target's pieces) of one
+    geometry (field, target box, wall boxes as bytes): computed once, then every start of
+    that map is a lookup."""
+    from scipy import ndimage  # lazy: keeps importing the planners cheap
+
+    fb, tb, raw = key
+    f = Box(*fb)
+    wb = np.frombuffer(raw, float).reshape(-1, 4)
+    xs, ys, _ = _grid(wb, f, (tb[0], tb[1], tb[2], tb[3]))
+    covered = _cells(wb, xs, ys)
+    labels, _ = ndimage.label(~covered)
+    ti0, ti1 = _cell(tb[0], xs), int(np.searchsorted(xs, tb[1], side="left"))
+    tj0, tj1 = _cell(tb[2], ys), int(np.searchsorted(ys, tb[3], side="left"))
+    target_labels = np.unique(labels[ti0:max(ti1, ti0 + 1), tj0:max(tj1, tj0 + 1)])
+    out = (xs, ys, covered, labels, target_labels[target_labels > 0])
+    for a in out:
+        a.flags.writeable = False  # shared by every later call: read-only
+    return out
 
 
 def _enclosure_reason(boxes: np.ndarray, walls: np.ndarray, f: Box,
@@ -247,18 +276,8 @@ def _enclosure_reason(boxes: np.ndarray, walls: np.ndarray, f: Box,
     thin = 1e-9  # a zero-width box still blocks: it is given a sliver of width
     wb[:, 1] = np.maximum(wb[:, 1], wb[:, 0] + thin)
     wb[:, 3] = np.maximum(wb[:, 3], wb[:, 2] + thin)
-    xs, ys, _ = _grid(wb, f, tb, start)
-    covered = _cells(wb, xs, ys)
-    labels, _ = ndimage.label(~covered)
-
-    def cell(v: float, grid: np.ndarray) -> int:
-        return int(np.clip(np.searchsorted(grid, v, side="right") - 1, 0, len(grid) - 2))
-
-    s = labels[cell(start[0], xs), cell(start[1], ys)]
-    ti0, ti1 = cell(tb[0], xs), int(np.searchsorted(xs, tb[1], side="left"))
-    tj0, tj1 = cell(tb[2], ys), int(np.searchsorted(ys, tb[3], side="left"))
-    target_labels = np.unique(labels[ti0:max(ti1, ti0 + 1), tj0:max(tj1, tj0 + 1)])
-    target_labels = target_labels[target_labels > 0]
+    xs, ys, covered, labels, target_labels = _pieces((f.bounds, tb, wb.tobytes()))
+    s = labels[_cell(start[0], xs), _cell(start[1], ys)]
     if s == 0 or s in target_labels or len(target_labels) == 0:
         return None  # reachable, or not decidable on this grid
     target_piece = np.isin(labels, target_labels)

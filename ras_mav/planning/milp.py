@@ -289,3 +289,51 @@ def finish_plan(
         states=states, reach_index=int(reach), planner=planner, params=params, seed=seed,
         stats=stats,
     )
+
+
+def plan_valid(problem: Problem, plan: Plan) -> bool:
+    """The planners' own exact check (the verifier is the independent one), vectorised.
+
+    Each step's exact per-axis position range (ends and the vertex of its parabola) is
+    compared with the field and the margin-inflated boxes; only the steps whose range meets
+    a box go through the exact parabola test `Box.step_touches`.
+    """
+    dyn, x, u = problem.dynamics, plan.states, plan.inputs
+    if len(u) == 0 or not all(problem.in_domain(s) for s in (x[0], x[-1])):
+        return False
+    tol = 1e-9
+    if np.any(np.abs(x[:, [1, 3]]) > dyn.v_max + tol) or np.any(np.abs(u) > dyn.u_max + tol):
+        return False
+    lo, hi = _step_ranges(x, u, dyn.tau_s)
+    f = problem.field
+    if (np.any(lo[:, 0] < f.x_lo - tol) or np.any(hi[:, 0] > f.x_hi + tol)
+            or np.any(lo[:, 1] < f.y_lo - tol) or np.any(hi[:, 1] > f.y_hi + tol)):
+        return False
+    for b in problem.planning_boxes:
+        near = ((hi[:, 0] >= b.x_lo - 1e-12) & (lo[:, 0] <= b.x_hi + 1e-12)
+                & (hi[:, 1] >= b.y_lo - 1e-12) & (lo[:, 1] <= b.y_hi + 1e-12))
+        for k in np.nonzero(near)[0]:
+            px, vx, py, vy = (float(c) for c in x[k])
+            if b.step_touches(px, vx, py, vy, float(u[k, 0]), float(u[k, 1]), dyn.tau_s):
+                return False
+    tail = x[plan.reach_index:]
+    tb = problem.target.box  # the stay holds between samples too, as the verifier reads it
+    slo, shi = lo[plan.reach_index:], hi[plan.reach_index:]
+    if (np.any(slo[:, 0] < tb.x_lo - tol) or np.any(shi[:, 0] > tb.x_hi + tol)
+            or np.any(slo[:, 1] < tb.y_lo - tol) or np.any(shi[:, 1] > tb.y_hi + tol)):
+        return False
+    return bool(all(problem.in_target(s) for s in tail)
+                and np.max(np.abs(x[-1, [1, 3]])) <= 1e-6)
+
+
+def _step_ranges(x: np.ndarray, u: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per step (N,) and axis: the smallest and largest position over t in [0, tau]."""
+    p0, v0 = x[:-1][:, [0, 2]], x[:-1][:, [1, 3]]
+    p1 = x[1:][:, [0, 2]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_star = np.where(u != 0, -v0 / np.where(u != 0, u, 1.0), -1.0)
+    inner = (t_star > 0) & (t_star < tau)
+    peak = p0 + v0 * t_star + 0.5 * u * t_star**2
+    lo = np.where(inner, np.minimum(np.minimum(p0, p1), peak), np.minimum(p0, p1))
+    hi = np.where(inner, np.maximum(np.maximum(p0, p1), peak), np.maximum(p0, p1))
+    return lo, hi

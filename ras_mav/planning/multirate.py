@@ -47,6 +47,7 @@ from ras_mav.planning.milp import (
     chord_gap,
     expand_inputs,
     finish_plan,
+    plan_valid,
     solve_horizon,
 )
 
@@ -171,7 +172,7 @@ def plan_at_margin(
     if inputs is None:
         return None
     plan = finish_plan(problem, inputs, NAME, {}, {})
-    return plan if _self_check(problem, plan) else None
+    return plan if plan_valid(problem, plan) else None
 
 
 def _direct(
@@ -237,18 +238,6 @@ def _sides_mask(problem: Problem, states: np.ndarray, n_old: int, n_new: int, wi
         c = int(round(k * scale))
         new[k] = old[max(0, c - window):min(n_old, c + window + 1)].any(axis=0)
     return new
-
-
-def _self_check(problem: Problem, plan: Plan) -> bool:
-    """The planner's own check (the verifier is the independent one)."""
-    if not all(problem.state_valid(x) for x in plan.states):
-        return False
-    steps = zip(plan.states[:-1], plan.inputs, strict=True)
-    if not all(problem.step_valid(x, u) for x, u in steps):
-        return False
-    tail = plan.states[plan.reach_index:]
-    return bool(all(problem.in_target(x) for x in tail)
-                and np.max(np.abs(plan.states[-1, [1, 3]])) <= 1e-6)
 
 
 SPEC = PlannerSpec(

@@ -49,7 +49,7 @@ from ras_mav.planning.base import (
     start_problem,
 )
 from ras_mav.planning.feasibility import classify
-from ras_mav.planning.milp import finish_plan
+from ras_mav.planning.milp import finish_plan, plan_valid
 from ras_mav.planning.route import (
     axis_bounds,
     geometry,
@@ -173,18 +173,26 @@ def lp_plan(
     solver: the LP solver to use (a new one if None)."""
     solver = solver or AxisLpSolver()
     inputs, n_lp = lp_inputs(problem, problem.x0, params, coast_s, solver)
-    how = "lp"
-    if inputs is None and escape is not None and len(escape):
+    plan = _checked(problem, inputs)
+    if plan is not None:
+        return plan, "lp", n_lp
+    if escape is not None and len(escape):  # the LPs failed, or their plan left the target
         rest = problem.dynamics.rollout(problem.x0, escape)[-1]
         rest[[1, 3]] = 0.0
         tail, more = lp_inputs(problem, rest, params, coast_s, solver)
         n_lp += more
-        if tail is not None:
-            inputs, how = np.vstack([escape, tail]), "lp+escape"
+        plan = _checked(problem, None if tail is None else np.vstack([escape, tail]))
+        if plan is not None:
+            return plan, "lp+escape", n_lp
+    return None, "", n_lp
+
+
+def _checked(problem: Problem, inputs: np.ndarray | None) -> Plan | None:
+    """The finished plan of these inputs if it passes the exact check, else None."""
     if inputs is None:
-        return None, "", n_lp
+        return None
     plan = finish_plan(problem, inputs, NAME, {}, {})
-    return (plan, how, n_lp) if plan_valid(problem, plan) else (None, "", n_lp)
+    return plan if plan_valid(problem, plan) else None
 
 
 def lp_inputs(
@@ -267,49 +275,6 @@ def lp_inputs(
             break
         best, n = lower, n - 1
     return best, count
-
-
-def plan_valid(problem: Problem, plan: Plan) -> bool:
-    """The planner's own exact check (the verifier is the independent one), vectorised.
-
-    Each step's exact per-axis position range (ends and the vertex of its parabola) is
-    compared with the field and the margin-inflated boxes; only the steps whose range meets
-    a box go through the exact parabola test `Box.step_touches`.
-    """
-    dyn, x, u = problem.dynamics, plan.states, plan.inputs
-    if len(u) == 0 or not all(problem.in_domain(s) for s in (x[0], x[-1])):
-        return False
-    tol = 1e-9
-    if np.any(np.abs(x[:, [1, 3]]) > dyn.v_max + tol) or np.any(np.abs(u) > dyn.u_max + tol):
-        return False
-    lo, hi = _step_ranges(x, u, dyn.tau_s)
-    f = problem.field
-    if (np.any(lo[:, 0] < f.x_lo - tol) or np.any(hi[:, 0] > f.x_hi + tol)
-            or np.any(lo[:, 1] < f.y_lo - tol) or np.any(hi[:, 1] > f.y_hi + tol)):
-        return False
-    for b in problem.planning_boxes:
-        near = ((hi[:, 0] >= b.x_lo - 1e-12) & (lo[:, 0] <= b.x_hi + 1e-12)
-                & (hi[:, 1] >= b.y_lo - 1e-12) & (lo[:, 1] <= b.y_hi + 1e-12))
-        for k in np.nonzero(near)[0]:
-            px, vx, py, vy = (float(c) for c in x[k])
-            if b.step_touches(px, vx, py, vy, float(u[k, 0]), float(u[k, 1]), dyn.tau_s):
-                return False
-    tail = x[plan.reach_index:]
-    return bool(all(problem.in_target(s) for s in tail)
-                and np.max(np.abs(x[-1, [1, 3]])) <= 1e-6)
-
-
-def _step_ranges(x: np.ndarray, u: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per step (N,) and axis: the smallest and largest position over t in [0, tau]."""
-    p0, v0 = x[:-1][:, [0, 2]], x[:-1][:, [1, 3]]
-    p1 = x[1:][:, [0, 2]]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_star = np.where(u != 0, -v0 / np.where(u != 0, u, 1.0), -1.0)
-    inner = (t_star > 0) & (t_star < tau)
-    peak = p0 + v0 * t_star + 0.5 * u * t_star**2
-    lo = np.where(inner, np.minimum(np.minimum(p0, p1), peak), np.minimum(p0, p1))
-    hi = np.where(inner, np.maximum(np.maximum(p0, p1), peak), np.maximum(p0, p1))
-    return lo, hi
 
 
 SPEC = PlannerSpec(
