@@ -13,7 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from ras_mav.model import Problem  # noqa: E402
@@ -21,6 +21,7 @@ from ras_mav.plan import Plan  # noqa: E402
 from ras_mav.planning.tree import PlannerTree  # noqa: E402
 
 _DPI = 110
+_LABELLED_BOXES = 40  # above this many boxes, their numbers are left off
 
 
 def draw_field(ax: plt.Axes, problem: Problem, unit: str = "field units") -> None:
@@ -28,12 +29,18 @@ def draw_field(ax: plt.Axes, problem: Problem, unit: str = "field units") -> Non
     f = problem.field
     ax.add_patch(Rectangle((f.x_lo, f.y_lo), f.x_hi - f.x_lo, f.y_hi - f.y_lo, fill=False,
                            edgecolor="black", linewidth=1.2))
-    for i, b in enumerate(problem.unsafe):
-        ax.add_patch(Rectangle((b.x_lo, b.y_lo), b.x_hi - b.x_lo, b.y_hi - b.y_lo,
-                               facecolor="tab:red", alpha=0.35, edgecolor="tab:red",
-                               label="unsafe $X_u$" if i == 0 else None))
-        ax.text((b.x_lo + b.x_hi) / 2, (b.y_lo + b.y_hi) / 2, str(i), ha="center",
-                va="center", fontsize=8, color="darkred")
+    boxes = problem.unsafe
+    # one collection, not a patch per box: hundreds of boxes stay fast and readable; the
+    # box numbers (as in reasons such as "target inside box 2") only while they fit
+    ax.add_collection(PatchCollection(
+        [Rectangle((b.x_lo, b.y_lo), b.x_hi - b.x_lo, b.y_hi - b.y_lo) for b in boxes],
+        facecolor="tab:red", alpha=0.35, edgecolor="tab:red",
+        linewidth=0.8 if len(boxes) <= _LABELLED_BOXES else 0.3,
+        label="unsafe $X_u$" if boxes else None))
+    if len(boxes) <= _LABELLED_BOXES:
+        for i, b in enumerate(boxes):
+            ax.text((b.x_lo + b.x_hi) / 2, (b.y_lo + b.y_hi) / 2, str(i), ha="center",
+                    va="center", fontsize=8, color="darkred")
     t = problem.target.box
     ax.add_patch(Rectangle((t.x_lo, t.y_lo), t.x_hi - t.x_lo, t.y_hi - t.y_lo,
                            facecolor="tab:blue", alpha=0.25, edgecolor="tab:blue",

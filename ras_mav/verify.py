@@ -276,6 +276,13 @@ def _step_box_pairs(lo: np.ndarray, hi: np.ndarray, boxes: np.ndarray):
         yield from zip(rows.tolist(), cols.tolist())
 
 
+def _steps_meet_box(states: np.ndarray, inputs: np.ndarray, tau: float, box: Box) -> np.ndarray:
+    """Per step (N,): does its parabola meet the closed box? (The exact test, step by step.)"""
+    b = np.array(box.bounds, float)
+    return np.array([_step_meets_box(states[k], inputs[k], tau, b) for k in range(len(inputs))],
+                    bool)
+
+
 def _step_meets_box(x: np.ndarray, u: np.ndarray, tau: float, box: np.ndarray) -> bool:
     """Do the time sets {t: x(t) in [x_lo, x_hi]} and {t: y(t) in [y_lo, y_hi]} meet?"""
     px, vx, py, vy = (float(c) for c in x)

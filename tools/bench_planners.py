@@ -11,6 +11,13 @@
 2. Issue 2's table: the reference starts plus N seeded random free starts at rest.
 3. The default on M seeded random starts with velocity: solved and verified, reported
    infeasible (by which test), other; planning time median, p90 and max.
+4. `--scale`: the default on seeded map families (`ras_mav.maps`: 20x20 with 100 boxes,
+   50x50 with 300, 100x100 with 1000, forest, corridors, maze) and on walled-in targets:
+   success, verified, preferred margin kept, planning time median / p90 / max, verifier
+   time, and the plan's time against two lower bounds: the obstacle-free per-axis minimum
+   (`model.profile.interval_time`) and the margin-0 route's L-infinity length / v_max.
+
+    python tools/bench_planners.py --scale-only [--scale-seeds K]    # the scale part alone
 """
 
 from __future__ import annotations
@@ -111,6 +118,71 @@ def runs_of(name, problems, n_star, reps, time_limit_s=120.0):
     return runs, idx
 
 
+SCALE = [("random-boxes", 20, 100), ("random-boxes", 50, 300), ("large", 100, 1000),
+         ("forest", 20, -1), ("corridors", 20, -1), ("maze", 0, -1)]
+
+
+def scale_rows(seeds: int) -> list[dict]:
+    """One row per map family and size: the default planner on `seeds` seeded maps."""
+    from ras_mav.maps import make_map
+    from ras_mav.model.profile import interval_time
+    from ras_mav.planning import route
+
+    rows = []
+    for family, size, count in SCALE:
+        times, vtimes, lb_axis, lb_route = [], [], [], []
+        ok = kept = solved = 0
+        for seed in range(seeds):
+            p = make_map(family, seed=seed, size=size, count=count)
+            res, dt = run(FAST, p, 0, 300.0)
+            times.append(dt)
+            if res.plan is None:
+                continue
+            solved += 1
+            t0 = time.perf_counter()
+            ok += verify(p, res.plan).ok
+            vtimes.append(time.perf_counter() - t0)
+            kept += res.stats.get("margin_used") == p.margin
+            d, tb, x0 = p.dynamics, p.target.box, p.x0
+            t_free = max(interval_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, d.u_max,
+                                       d.v_max),
+                         interval_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, d.u_max,
+                                       d.v_max))
+            path = route.route(route.geometry(p.with_margin(0.0)), x0[[0, 2]])
+            length = float(np.sum(np.max(np.abs(np.diff(path, axis=0)), axis=1)))
+            flight = res.plan.reach_index * d.tau_s
+            lb_axis.append(flight / t_free)
+            lb_route.append(flight / (length / d.v_max))
+        n_box = len(make_map(family, seed=0, size=size, count=count).unsafe)
+        rows.append({"map": f"{family} {size or 'default'}", "boxes": n_box,
+                     "solved": f"{solved}/{seeds}", "verified": f"{ok}/{seeds}",
+                     "margin kept": f"{kept}/{solved}", "t_med_s": statistics.median(times),
+                     "t_p90_s": _pct(times, 90), "t_max_s": max(times),
+                     "verify_max_s": max(vtimes) if vtimes else float("nan"),
+                     "reach / free bound": statistics.median(lb_axis) if lb_axis else
+                     float("nan"),
+                     "reach / (route / v_max)": statistics.median(lb_route) if lb_route else
+                     float("nan")})
+    return rows
+
+
+def walled_rows() -> list[dict]:
+    """Walled-in targets on the big maps: reported infeasible, with the reason, how fast."""
+    from ras_mav.maps import make_map
+    from ras_mav.model import Box
+
+    rows = []
+    for family, size, count in SCALE[:3]:
+        p = make_map(family, seed=0, size=size, count=count)
+        s = float(size)
+        wall = (Box(s - 1.3, s - 1.15, s - 1.3, s), Box(s - 1.3, s, s - 1.3, s - 1.15))
+        p = Problem(p.dynamics, p.field, p.unsafe + wall, p.target, p.x0, p.avoid, p.margin)
+        res, dt = run(FAST, p, 0, 300.0)
+        rows.append({"map": f"{family} {size}", "status": res.status.value,
+                     "time_s": dt, "reason": res.message.split(" and the")[0][:60]})
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
@@ -119,7 +191,13 @@ def main() -> None:
     ap.add_argument("--moving", type=int, default=None, help="random starts with velocity")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--ompl-time", type=float, default=10.0, help="OMPL time limit per run (s)")
+    ap.add_argument("--scale", action="store_true", help="also the map families (section 4)")
+    ap.add_argument("--scale-only", action="store_true", help="only the map families")
+    ap.add_argument("--scale-seeds", type=int, default=10, help="seeded maps per family")
     a = ap.parse_args()
+    if a.scale_only:
+        print_scale(a.scale_seeds)
+        return
     n_rand = a.random if a.random is not None else (20 if a.quick else 200)
     n_moving = a.moving if a.moving is not None else (100 if a.quick else 1000)
     reps = 1 if a.quick else 3
@@ -191,6 +269,20 @@ def main() -> None:
     if times:
         print(f"\nplanning time median {statistics.median(times) * 1e3:.2f} ms, p90 "
               f"{_pct(times, 90) * 1e3:.2f} ms, max {max(times) * 1e3:.1f} ms")
+    if a.scale:
+        print()
+        print_scale(a.scale_seeds)
+
+
+def print_scale(seeds: int) -> None:
+    print(f"## `{FAST}` on the map families ({seeds} seeds each)\n")
+    run(FAST, paper_problem([0.5, 0.0, 0.5, 0.0]), 0, 60.0)  # warm-up: imports
+    print(markdown(scale_rows(seeds), ["map", "boxes", "solved", "verified", "margin kept",
+                                       "t_med_s", "t_p90_s", "t_max_s", "verify_max_s",
+                                       "reach / free bound", "reach / (route / v_max)"],
+                   baseline=""))
+    print("\nWalled-in targets (two thin boxes close the target corner):\n")
+    print(markdown(walled_rows(), ["map", "status", "time_s", "reason"], baseline=""))
 
 
 if __name__ == "__main__":

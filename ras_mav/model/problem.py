@@ -6,7 +6,8 @@ checks at and between samples live here so that every planner and the verifier s
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import dataclasses
+from dataclasses import dataclass, replace
 from enum import StrEnum
 
 import numpy as np
@@ -32,7 +33,7 @@ class Problem:
     field: Box
     unsafe: tuple[Box, ...]
     target: Target
-    x0: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    x0: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(4))
     avoid: AvoidStrength = AvoidStrength.CONTINUOUS
     margin: float = 0.0  # clearance (field units) the planner keeps from every box
 

@@ -181,7 +181,7 @@ def solve_horizon(
     a = coo_matrix((vals, (rows, cols)), shape=(len(c_lo), n_var)).tocsr()
     integrality = np.zeros(n_var)
     integrality[n_state + n_in:] = 1
-    options = {"disp": False, "presolve": True}
+    options: dict[str, bool | float] = {"disp": False, "presolve": True}
     if time_limit_s is not None:
         options["time_limit"] = max(time_limit_s, 1e-3)
     res = milp(

@@ -94,10 +94,10 @@ def solve(
         stats["planning_time_s"] = time.perf_counter() - t0
         return PlanResult(PlanStatus.INFEASIBLE, None, None, stats, feas.reason)
     preferred = problem.margin if params.margin is None else params.margin
-    best: tuple[Plan, float, float, tuple | None] | None = None  # plan, margin, speed, fractions
+    best: _Found | None = None
     if params.contingency:  # the stop rows first: clear stops by construction, full speed
         best = _over_margins(problem, params, 1.0, feas.escape, stop, preferred, True)
-    if best is None or (params.contingency and best[3][1] < 1.0):
+    if best is None or (params.contingency and _after_start(best) < 1.0):
         # no contingency, or the stop rows found nothing complete (a moving start that
         # cannot be given clear stops at once): the cruise-speed ladder, best fraction kept
         speeds = _CONTINGENCY_SPEEDS if params.contingency else (1.0,)
@@ -105,9 +105,9 @@ def solve(
             cand = _over_margins(problem, params, fraction_v, feas.escape, stop, preferred,
                                  False)
             if cand is not None and (best is None or not params.contingency
-                                     or cand[3][1] > best[3][1]):
+                                     or _after_start(cand) > _after_start(best)):
                 best = cand
-            if best is not None and (not params.contingency or best[3][1] >= 1.0):
+            if best is not None and (not params.contingency or _after_start(best) >= 1.0):
                 break
     elapsed = time.perf_counter() - t0
     stats["planning_time_s"] = elapsed
@@ -122,17 +122,26 @@ def solve(
     plan.stats = {**plan.stats, **stats}
     plan.params = asdict(params)
     notes = [margin_note(m, preferred)]
-    if params.contingency:
+    if fracs is not None:
         notes.append(f"{contingency.note(fracs)} at cruise "
                      f"{fraction_v * problem.dynamics.v_max:g}")
     return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,
                       "reached and holding; " + ", ".join(notes))
 
 
+_Found = tuple[Plan, float, float, "tuple[float, float, bool] | None"]  # plan, margin, speed,
+#                                                             contingency fractions
+
+
+def _after_start(found: _Found) -> float:
+    """The fraction of clear failsafe stops after the start (1.0 without contingency)."""
+    return found[3][1] if found[3] is not None else 1.0
+
+
 def _over_margins(
     problem: Problem, params: MultirateParams, fraction_v: float, escape: np.ndarray | None,
     stop: StopCondition, preferred: float, stop_rows: bool,
-) -> tuple[Plan, float, float, tuple | None] | None:
+) -> _Found | None:
     """(plan, margin, speed, contingency fractions) at the largest margin that works."""
     for m, pm in margin_ladder(problem, preferred):
         if stop.expired(0):
@@ -193,7 +202,7 @@ def _direct(
         durations = np.array([tau] * head + [c * tau] * n_c)
         out = solve_horizon(problem, head + n_c, step_s=durations,
                             time_limit_s=params.milp_time_limit_s, stop_coast_s=coast)
-        if out.status == "feasible":
+        if out.status == "feasible" and out.inputs is not None:
             found = np.vstack([expand_inputs(out.inputs[:-1], durations, tau), out.inputs[-1:]])
             break
         n_c += 1
@@ -213,7 +222,7 @@ def _compress(problem: Problem, inputs: np.ndarray, lb: int, params: MultiratePa
         mask = _sides_mask(problem, dyn.rollout(problem.x0, best), hi, mid, params.window)
         out = solve_horizon(problem, mid, allowed=mask, time_limit_s=params.compress_time_limit_s,
                             stop_coast_s=coast)
-        if out.status == "feasible":
+        if out.status == "feasible" and out.inputs is not None:
             best, hi = out.inputs, mid
         else:
             lo = mid

@@ -70,7 +70,7 @@ def solve(
     n_star, inputs, log = minimum_steps(problem, params.max_steps, params.time_limit_s, stop)
     stats = {"planning_time_s": time.perf_counter() - t0, "milp_solves": len(log),
              "n_star": n_star, "milp_log": [[n, s, round(t, 4)] for n, s, t in log]}
-    if n_star is None:
+    if n_star is None or inputs is None:
         return PlanResult(PlanStatus.TIMEOUT, None, None, stats,
                           "no horizon proven feasible within the limits")
     plan = finish_plan(problem, inputs, NAME, asdict(params), stats)

@@ -299,13 +299,16 @@ def route(geo: Geometry, start_xy: np.ndarray) -> np.ndarray | None:
     if not math.isfinite(best):
         return None
     if best_via < 0:
+        assert direct is not None  # best is finite only through a link
         return np.array([s, direct[0]])
     chain = []
     i = best_via
     while i >= 0:
         chain.append(geo.nodes[i])
         i = prev[i]
-    goal_pt = geo.goal_link[best_via][0]
+    link = geo.goal_link[best_via]
+    assert link is not None  # best_via was chosen through its goal link
+    goal_pt = link[0]
     return np.array([s, *reversed(chain), goal_pt])
 
 

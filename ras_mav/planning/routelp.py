@@ -121,15 +121,16 @@ def solve(
         if plan is not None:
             used = m
             break
-    fracs = None
+    fracs: tuple[float, float, bool] | None = None
     if params.contingency and plan is not None:
         fracs = contingency.rest_fraction(problem, plan, params.coast_s)
-    if params.contingency and (plan is None or fracs[1] < 1.0):
+    if params.contingency and (plan is None or fracs is None or fracs[1] < 1.0):
         # the stop bounds found nothing complete (a moving start, through its escape):
         # multirate's cruise-speed ladder, and the plan with more clear stops is kept
         res = _delegate(problem, params, preferred, rng, stop)
         frac_mr = res.stats.get("contingency_fraction_after_start")
-        if res.plan is not None and (plan is None or (frac_mr or 0.0) > fracs[1]):
+        if res.plan is not None and (plan is None or fracs is None
+                                     or (frac_mr or 0.0) > fracs[1]):
             res.stats["planning_time_s"] = time.perf_counter() - t0
             res.stats["lp_solves"] = lps
             return res
@@ -242,7 +243,8 @@ def lp_inputs(
         for axis in order:
             ip, iv = 2 * axis, 2 * axis + 1
             count += 1
-            stop = None if stops is None else (stops[0][:, axis], stops[1][:, axis], coast_s)
+            stop = (None if stops is None or coast_s is None
+                    else (stops[0][:, axis], stops[1][:, axis], coast_s))
             u = solve_axis(float(x0[ip]), float(x0[iv]), lo[:, axis], hi[:, axis], n,
                            dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol, stop, lp)
             if u is None:

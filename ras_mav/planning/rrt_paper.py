@@ -145,15 +145,17 @@ def solve(
         )
     path = _extract_path(parent, goal)  # Algorithm 3
     reach_inputs = inputs[path[1:]]
+    assert stay_inputs is not None  # a goal node is one whose stay certified
     all_inputs = np.vstack([reach_inputs, stay_inputs])
     all_states = dyn.rollout(problem.x0, all_inputs)
-    in_xt = [k for k in range(len(path) - 1, len(all_states)) if problem.in_target(all_states[k])]
+    in_target = [k for k in range(len(path) - 1, len(all_states))
+                 if problem.in_target(all_states[k])]
     plan = Plan(
         tau_s=tau,
         x0=np.asarray(problem.x0, float).copy(),
         inputs=all_inputs,
         states=all_states,
-        reach_index=in_xt[0],
+        reach_index=in_target[0],
         planner=NAME,
         params=asdict(params),
         stats=stats,
