@@ -23,6 +23,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from collections import Counter
@@ -130,11 +131,13 @@ def scale_rows(seeds: int) -> list[dict]:
 
     rows = []
     for family, size, count in SCALE:
-        times, vtimes, lb_axis, lb_route = [], [], [], []
+        times, cpus, vtimes, lb_axis, lb_route = [], [], [], [], []
         ok = kept = solved = 0
         for seed in range(seeds):
             p = make_map(family, seed=seed, size=size, count=count)
+            c0 = time.process_time()
             res, dt = run(FAST, p, 0, 300.0)
+            cpus.append(time.process_time() - c0)  # this process's CPU: load-independent
             times.append(dt)
             if res.plan is None:
                 continue
@@ -158,6 +161,7 @@ def scale_rows(seeds: int) -> list[dict]:
                      "solved": f"{solved}/{seeds}", "verified": f"{ok}/{seeds}",
                      "margin kept": f"{kept}/{solved}", "t_med_s": statistics.median(times),
                      "t_p90_s": _pct(times, 90), "t_max_s": max(times),
+                     "cpu_med_s": statistics.median(cpus), "cpu_p90_s": _pct(cpus, 90),
                      "verify_max_s": max(vtimes) if vtimes else float("nan"),
                      "reach / free bound": statistics.median(lb_axis) if lb_axis else
                      float("nan"),
@@ -177,9 +181,11 @@ def walled_rows() -> list[dict]:
         s = float(size)
         wall = (Box(s - 1.3, s - 1.15, s - 1.3, s), Box(s - 1.3, s, s - 1.3, s - 1.15))
         p = Problem(p.dynamics, p.field, p.unsafe + wall, p.target, p.x0, p.avoid, p.margin)
+        c0 = time.process_time()
         res, dt = run(FAST, p, 0, 300.0)
         rows.append({"map": f"{family} {size}", "status": res.status.value,
-                     "time_s": dt, "reason": res.message.split(" and the")[0][:60]})
+                     "time_s": dt, "cpu_s": time.process_time() - c0,
+                     "reason": res.message.split(" and the")[0][:60]})
     return rows
 
 
@@ -275,14 +281,17 @@ def main() -> None:
 
 
 def print_scale(seeds: int) -> None:
-    print(f"## `{FAST}` on the map families ({seeds} seeds each)\n")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"## `{FAST}` on the map families ({seeds} seeds each; load average {load:.1f} "
+          f"at the start)\n")
     run(FAST, paper_problem([0.5, 0.0, 0.5, 0.0]), 0, 60.0)  # warm-up: imports
     print(markdown(scale_rows(seeds), ["map", "boxes", "solved", "verified", "margin kept",
-                                       "t_med_s", "t_p90_s", "t_max_s", "verify_max_s",
+                                       "t_med_s", "t_p90_s", "t_max_s", "cpu_med_s",
+                                       "cpu_p90_s", "verify_max_s",
                                        "reach / free bound", "reach / (route / v_max)"],
                    baseline=""))
     print("\nWalled-in targets (two thin boxes close the target corner):\n")
-    print(markdown(walled_rows(), ["map", "status", "time_s", "reason"], baseline=""))
+    print(markdown(walled_rows(), ["map", "status", "time_s", "cpu_s", "reason"], baseline=""))
 
 
 if __name__ == "__main__":

@@ -60,7 +60,7 @@ from ras_mav.planning.route import (
 )
 
 NAME = "route-lp"
-_CONTINGENCY_UP = 1  # extra upward horizon with contingency (strides reach +128 steps)
+_CONTINGENCY_UP = 6  # extra upward horizons with contingency (strides reach ~ +60 steps)
 
 
 @dataclass(frozen=True)
@@ -69,8 +69,8 @@ class RouteLpParams(PlannerParams):
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
     #                               mission's [avoid] margin (problem.margin)
-    max_up: int = 6  # LP horizons tried above the first estimate (doubling strides of
-    #                  max(1, N0 // 100) steps: up to 64 strides above it, then bisected
+    max_up: int = 6  # LP horizons tried above the first estimate N0 (growing strides of
+    #                  max(1, N0 // 50) steps: up to 16 strides above it, then bisected
     #                  back), >= 0
     max_down: int = 6  # LP horizons tried below a feasible one, >= 0
     estimate_scale: float = 1.0  # first horizon = scale * route time estimate, > 0
@@ -254,12 +254,12 @@ def lp_inputs(
 
     best, n, bad = None, n0, n0 - 1
     max_up = params.max_up if coast_s is None else params.max_up + _CONTINGENCY_UP
-    base = max(1, n0 // 100)  # long routes miss their estimate by a fraction, not a count
-    for i in range(max_up + 1):  # upward, in doubling strides: 1, 1, 2, 4, 8, ... (x base)
+    base = max(1, n0 // 50)  # long routes miss their estimate by a fraction, not a count
+    for i in range(max_up + 1):  # upward, in growing strides: 1, 1, 2, 3, 4, ... (x base)
         best = attempt(n)
         if best is not None:
             break
-        bad, n = n, n + base * (1 if i < 2 else 2 ** (i - 1))
+        bad, n = n, n + base * max(1, i)
     if best is None:
         return None, count
     while n - bad > 1:  # bisect back between the last refuted horizon and the feasible one
