@@ -155,11 +155,27 @@ def unreachable_reason(problem: Problem, extra: float = 0.0) -> str | None:
     "... start enclosed by ..." when the start's piece is the smaller one. The caller has
     checked that the start is in the field and outside every (inflated) box.
     """
-    f = problem.field
-    boxes = np.array([b.bounds for b in problem.planning_boxes], float).reshape(-1, 4)
-    boxes += np.array([-extra, extra, -extra, extra])
-    t = problem.target.box
-    tb = (max(t.x_lo, f.x_lo), min(t.x_hi, f.x_hi), max(t.y_lo, f.y_lo), min(t.y_hi, f.y_hi))
+    f, t = problem.field, problem.target.box
+    facts = _facts(f.bounds, t.bounds, tuple(b.bounds for b in problem.unsafe),
+                   float(problem.margin) + extra)
+    if isinstance(facts, str):
+        return facts
+    if facts is None:
+        return None
+    boxes, walls, tb = facts
+    return _enclosure_reason(boxes, walls, f, tb, (float(problem.x0[0]), float(problem.x0[2])))
+
+
+@lru_cache(maxsize=64)
+def _facts(fb: tuple[float, float, float, float], t: tuple[float, float, float, float],
+           unsafe: tuple[tuple[float, float, float, float], ...], grow: float
+           ) -> str | None | tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
+    """What does not depend on the start, once per geometry: a reason (the target is
+    outside the field or covered), None (no box touches another: connected), or the
+    inflated boxes, the indices of the touching ones and the target box in the field."""
+    f = Box(*fb)
+    boxes = np.array(unsafe, float).reshape(-1, 4) + np.array([-grow, grow, -grow, grow])
+    tb = (max(t[0], f.x_lo), min(t[1], f.x_hi), max(t[2], f.y_lo), min(t[3], f.y_hi))
     if tb[0] > tb[1] or tb[2] > tb[3]:
         return "target box lies outside the field"
     covered = _cover_reason(boxes, tb)
@@ -168,7 +184,9 @@ def unreachable_reason(problem: Problem, extra: float = 0.0) -> str | None:
     walls = np.nonzero(_touching(boxes, f))[0]
     if len(walls) == 0:
         return None
-    return _enclosure_reason(boxes, walls, f, tb, (float(problem.x0[0]), float(problem.x0[2])))
+    boxes.flags.writeable = False
+    walls.flags.writeable = False
+    return boxes, walls, tb
 
 
 def _touching(boxes: np.ndarray, f: Box) -> np.ndarray:
