@@ -162,6 +162,12 @@ class AxisLpSolver:
         for name, value in (("presolve", "off"), ("threads", 1)):
             self._h.setOptionValue(name, value)
         self._lps: dict[tuple[int, float, tuple[float, ...]], highspy.HighsLp] = {}
+        self._loaded: tuple[int, float, tuple[float, ...]] | None = None  # the model in HiGHS
+
+    @staticmethod
+    @cache
+    def _cols(k: int) -> np.ndarray:
+        return np.arange(k, dtype=np.int32)
 
     def _lp(self, n: int, tau: float, coefs: tuple[float, ...]) -> highspy.HighsLp:
         key = (n, tau, coefs)
@@ -184,10 +190,17 @@ class AxisLpSolver:
     def solve(self, n: int, tau: float, coefs: tuple[float, ...], row_lo: np.ndarray,
               row_hi: np.ndarray, col_lo: np.ndarray, col_hi: np.ndarray) -> np.ndarray | None:
         """A feasible point of the horizon-n LP with these bounds, or None (infeasible)."""
-        lp = self._lp(n, tau, coefs)
-        lp.row_lower_, lp.row_upper_ = row_lo, row_hi
-        lp.col_lower_, lp.col_upper_ = col_lo, col_hi
-        self._h.passModel(lp)
+        key = (n, tau, coefs)
+        if key == self._loaded:  # same matrix: new bounds, and the simplex starts from the
+            h = self._h           # last basis (a warm start)
+            h.changeColsBounds(len(col_lo), self._cols(len(col_lo)), col_lo, col_hi)
+            h.changeRowsBounds(len(row_lo), self._cols(len(row_lo)), row_lo, row_hi)
+        else:
+            lp = self._lp(n, tau, coefs)
+            lp.row_lower_, lp.row_upper_ = row_lo, row_hi
+            lp.col_lower_, lp.col_upper_ = col_lo, col_hi
+            self._h.passModel(lp)
+            self._loaded = key
         self._h.run()
         if self._h.getModelStatus() != self._hs.HighsModelStatus.kOptimal:
             return None
