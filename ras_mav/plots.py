@@ -70,7 +70,7 @@ def plot_plan(problem: Problem, plan: Plan | None, tree: PlannerTree | None, pat
     fig, ax = plt.subplots(figsize=(6.4, 7.0))
     draw_field(ax, problem)
     if tree is not None and tree.size > 1:
-        ax.add_collection(LineCollection(tree.segments(), colors="0.45", linewidths=0.5,
+        ax.add_collection(LineCollection(list(tree.segments()), colors="0.45", linewidths=0.5,
                                          linestyles=":", label=f"tree ({tree.size} nodes)"))
     x0 = problem.x0
     ax.plot(x0[0], x0[2], "o", color="black", markersize=6, label="start $x_0$", zorder=5)

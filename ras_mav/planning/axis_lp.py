@@ -194,7 +194,8 @@ class AxisLpSolver:
         if key == self._loaded:  # same matrix: new bounds, and the simplex starts from the
             h = self._h           # last basis (a warm start)
             h.changeColsBounds(len(col_lo), self._cols(len(col_lo)), col_lo, col_hi)
-            h.changeRowsBounds(len(row_lo), self._cols(len(row_lo)), row_lo, row_hi)
+            h.changeRowsBounds(  # type: ignore[attr-defined]  # highspy has it; its stub not
+                len(row_lo), self._cols(len(row_lo)), row_lo, row_hi)
         else:
             lp = self._lp(n, tau, coefs)
             lp.row_lower_, lp.row_upper_ = row_lo, row_hi
