@@ -97,7 +97,7 @@ def row(name, runs, n_star, contingency=True):
 
 
 def markdown(rows, cols=None, baseline="rrt-paper"):
-    base = next((r["t_med_s"] for r in rows if r["planner"] == baseline), None)
+    base = next((r["t_med_s"] for r in rows if r.get("planner") == baseline), None)
     cols = cols or ["planner", "success", "verified", "t_med_s", "t_p90_s", "speed-up",
                     "flight_s", "ratio_to_N*", "worst_ratio", "min_clear", "contingency"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]

@@ -15,7 +15,9 @@
 4. The plan is re-simulated and checked with the exact parabola test
    (`Problem.step_valid`); when the LPs fail (a start whose velocity fights the route, a
    route through a gap the timing cannot thread), the start's escape stop is tried with
-   the LPs, and then `multirate`'s MILP search, which solves every feasible start.
+   the LPs, and then `multirate`'s MILP search, which solves every feasible start. The LPs
+   go down the whole margin ladder before any MILP: a MILP at a large margin on a big field
+   takes minutes where the next rung's LPs take milliseconds.
 
 The clearance margin comes from the mission (`problem.margin`, its `[avoid] margin`) unless
 `margin` is set here; where it cannot be kept, the largest of a ladder of smaller margins
@@ -110,16 +112,21 @@ def solve(
     solver = AxisLpSolver()  # one HiGHS instance for every LP of this plan
     skipped: dict[float, str] = {}
     extra = route_clearance(problem.dynamics)
-    for m, pm in margin_ladder(problem, preferred, skipped, extra):
+    ladder = list(margin_ladder(problem, preferred, skipped, extra))
+    for m, pm in ladder:  # the LPs down the whole ladder first: milliseconds a rung
         if stop.expired(0):
             break
         plan, how, n_lp = lp_plan(pm, params, feas.escape, coast, solver)
         lps += n_lp
-        if plan is None and params.fallback:
-            plan = multirate.plan_at_margin(pm, mr, 1.0, feas.escape, stop, params.contingency)
-            how = "milp"
         if plan is not None:
             used = m
+            break
+    for m, pm in ladder if plan is None and params.fallback else ():
+        if stop.expired(0):  # then the MILP (seconds a rung on big fields), largest first
+            break
+        plan = multirate.plan_at_margin(pm, mr, 1.0, feas.escape, stop, params.contingency)
+        if plan is not None:
+            used, how = m, "milp"
             break
     fracs: tuple[float, float, bool] | None = None
     if params.contingency and plan is not None:
