@@ -270,7 +270,7 @@ def test_an_unexpected_error_is_one_line_and_a_hint(monkeypatch, capsys, tmp_pat
 
 
 def test_planning_time_limit_is_held(tmp_path, cli):
-    """200 boxes (the cap): the planner's stages are long, the limit still ends it."""
+    """200 boxes and a 1 ms limit: the planner's stages are longer, the limit still ends it."""
     boxes = "".join(f"[[unsafe]]\nx = [{0.6 + (i % 20) * 0.2}, {0.65 + (i % 20) * 0.2}]\n"
                     f"y = [{1.0 + (i // 20) * 0.3}, {1.05 + (i // 20) * 0.3}]\n"
                     for i in range(200))
@@ -279,6 +279,8 @@ def test_planning_time_limit_is_held(tmp_path, cli):
     import time
 
     t0 = time.monotonic()
-    r = cli("plan", str(mission), "--time-limit", "0.5", "--out", str(tmp_path / "o"))
-    assert r.returncode == 1 and "time limit of 0.5 s" in one_line(r), r.stderr
+    r = cli("plan", str(mission), "--time-limit", "0.001", "--out", str(tmp_path / "o"))
+    # the planner's own limit (TIMEOUT) or, past its grace, the backstop's one line
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "timeout" in r.stdout or "time limit of 0.001 s" in one_line(r), r.stdout + r.stderr
     assert time.monotonic() - t0 < 10 and not (tmp_path / "o").exists()

@@ -88,7 +88,7 @@ class PlannerSpec(Generic[P]):
         for key in values:
             if key not in names:
                 raise KeyError(key)
-        return self.params_type(**values)  # type: ignore[arg-type]  # checked by the dataclass
+        return self.params_type(**values)
 
     def solve(self, problem: Problem, params: PlannerParams, rng: np.random.Generator,
               stop: StopCondition) -> PlanResult:
