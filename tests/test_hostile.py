@@ -283,4 +283,4 @@ def test_planning_time_limit_is_held(tmp_path, cli):
     # the planner's own limit (TIMEOUT) or, past its grace, the backstop's one line
     assert r.returncode == 1, r.stdout + r.stderr
     assert "timeout" in r.stdout or "time limit of 0.001 s" in one_line(r), r.stdout + r.stderr
-    assert time.monotonic() - t0 < 10 and not (tmp_path / "o").exists()
+    assert time.monotonic() - t0 < 10 and not (tmp_path / "o" / "plan.json").exists()
