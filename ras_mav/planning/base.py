@@ -21,6 +21,8 @@ class PlanStatus(StrEnum):
     TIMEOUT = "timeout"  # stopped by the termination condition, no solution yet
     INFEASIBLE = "infeasible"  # proven: no plan exists (at zero margin)
     INVALID_START = "invalid_start"  # x0 outside the domain or inside a box
+    FAILURE = "failure"  # gave up without a proof either way (a local minimum, no lattice
+    #                      or roadmap path at this resolution); the message says which
 
     @property
     def solved(self) -> bool:

@@ -45,4 +45,7 @@ def names() -> list[str]:
 
 def _load_builtin() -> None:
     # Imported here so that registering a planner never needs an import cycle.
+    import ras_mav.planning.apf  # noqa: F401  (the baselines, issue 14)
+    import ras_mav.planning.astar  # noqa: F401
+    import ras_mav.planning.prm  # noqa: F401
     from ras_mav.planning import multirate, optimal, routelp, rrt_paper  # noqa: F401
