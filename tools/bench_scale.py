@@ -2,7 +2,7 @@
 
     python tools/bench_scale.py [--quick] [--seeds N] [--time-limit S] [--planners a,b]
                                 [--out docs/bench_scale.md] [--figure docs/scaling.png]
-    python tools/bench_scale.py --from-json docs/bench_scale.json   # redraw the figure
+    python tools/bench_scale.py --from-json a.json b.json   # table and figure from rows
 
 Planners: the default (route-lp), rrt-paper, astar, prm, apf, and OMPL's control RRT when
 `ompl` imports (tools/bench_ompl.py; judged by our verifier, like every other). Each run is
@@ -83,11 +83,15 @@ def worker(family: str, size: float, count: int, seed: int, planner: str,
     if planner == "prm":
         extra = {"build_s": result.stats.get("build_time_s"),
                  "query_s": _prm_queries(problem, spec, seed)}
-    ok = bool(plan is not None and verify(problem, plan).ok)
-    return {"status": status, "solved": status == "exact_solution", "verified": ok,
-            "time_s": dt, "mem_mb": mem,
-            "ratio": (plan.duration_s / lower) if ok and plan is not None and lower > 0
-            else None, "message": message[:120], **extra}
+    row = {"status": status, "solved": status == "exact_solution", "verified": False,
+           "time_s": dt, "mem_mb": mem, "ratio": None, "message": message[:120], **extra}
+    if plan is not None:  # first the planner's row, in case verifying outlasts the limit
+        print(json.dumps({**row, "message": "not verified within the limit"}), flush=True)
+        t1 = time.perf_counter()
+        ok = bool(verify(problem, plan).ok)
+        row.update(verified=ok, verify_s=time.perf_counter() - t1,
+                   ratio=plan.duration_s / lower if ok and lower > 0 else None)
+    return row
 
 
 def _prm_queries(problem: Problem, spec: PlannerSpec, seed: int) -> float | None:
@@ -106,17 +110,21 @@ def _prm_queries(problem: Problem, spec: PlannerSpec, seed: int) -> float | None
 
 
 def run_one(family: str, size: float, count: int, seed: int, planner: str,
-            limit_s: float) -> dict:
-    """The worker in a subprocess, killed at the limit plus a grace."""
+            limit_s: float, verify_s: float = 0.0) -> dict:
+    """The worker in a subprocess, killed at the limit plus a grace plus `verify_s` (time
+    for the verifier); a plan found in time but not verified by then counts unverified."""
     cmd = [sys.executable, __file__, "--worker", family, str(size), str(count), str(seed),
            planner, str(limit_s)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT), os.environ.get("PYTHONPATH", "")])}
     t0 = time.perf_counter()
     try:
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=limit_s + _GRACE_S,
-                             env=env)
-    except subprocess.TimeoutExpired:
+        out = subprocess.run(cmd, capture_output=True, text=True, env=env,
+                             timeout=limit_s + _GRACE_S + verify_s)
+    except subprocess.TimeoutExpired as exc:
+        partial = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
+        if partial.strip():  # planned in time; the verifier did not finish
+            return dict(json.loads(partial.strip().splitlines()[-1]))
         return {"status": "killed", "solved": False, "verified": False,
                 "time_s": time.perf_counter() - t0, "mem_mb": None, "ratio": None,
                 "message": f"killed after {limit_s + _GRACE_S:g} s"}
@@ -136,21 +144,33 @@ def _fmt(v: float | None, spec: str = ".2f") -> str:
     return "–" if v is None or v != v else format(v, spec)
 
 
+_FIXED_COUNT = ("random-boxes", "large", "forest")  # families whose box count is the argument
+
+
+def _group(r: dict) -> tuple[str, float, int]:
+    """A map configuration: family, size and (where it is an argument) the box count."""
+    return (r["family"], r["size"], r["boxes"] if r["family"] in _FIXED_COUNT else -1)
+
+
+def _boxes(rs: list[dict]) -> str:
+    lo, hi = min(r["boxes"] for r in rs), max(r["boxes"] for r in rs)
+    return str(lo) if lo == hi else f"{lo}-{hi}"
+
+
 def table(rows: list[dict]) -> str:
-    """Markdown: one line per (map, planner)."""
+    """Markdown: one line per (family, field size, planner), over the seeds."""
     head = ("| map | field | boxes | planner | runs | solved | verified | median s | p90 s "
             "| peak MB | T / T_lb |\n|---|---|---|---|---|---|---|---|---|---|---|\n")
     lines = []
-    keys = sorted({(r["family"], r["size"], r["boxes"], r["planner"]) for r in rows},
+    keys = sorted({(*_group(r), r["planner"]) for r in rows},
                   key=lambda k: (k[0], k[1], k[2], PLANNERS.index(k[3])))
-    for fam, size, boxes, planner in keys:
-        rs = [r for r in rows if (r["family"], r["size"], r["boxes"], r["planner"])
-              == (fam, size, boxes, planner)]
+    for fam, size, count, planner in keys:
+        rs = [r for r in rows if (*_group(r), r["planner"]) == (fam, size, count, planner)]
         t = [r["time_s"] for r in rs]
         mem = [r["mem_mb"] for r in rs if r["mem_mb"] is not None]
         ratio = [r["ratio"] for r in rs if r["ratio"] is not None]
         lines.append(
-            f"| {fam} | {size:g}×{size:g} | {boxes} | {planner} | {len(rs)} "
+            f"| {fam} | {size:g}×{size:g} | {_boxes(rs)} | {planner} | {len(rs)} "
             f"| {sum(r['solved'] for r in rs)} | {sum(r['verified'] for r in rs)} "
             f"| {_fmt(statistics.median(t))} | {_fmt(_pct(t, 90))} "
             f"| {_fmt(statistics.median(mem) if mem else None, '.1f')} "
@@ -162,10 +182,10 @@ def prm_table(rows: list[dict]) -> str:
     rs = [r for r in rows if r["planner"] == "prm" and r.get("build_s") is not None]
     out = ("| map | field | boxes | roadmap build s (median) | query ms (median) |\n"
            "|---|---|---|---|---|\n")
-    for key in sorted({(r["family"], r["size"], r["boxes"]) for r in rs}):
-        sel = [r for r in rs if (r["family"], r["size"], r["boxes"]) == key]
+    for key in sorted({_group(r) for r in rs}):
+        sel = [r for r in rs if _group(r) == key]
         q = [r["query_s"] for r in sel if r.get("query_s") is not None]
-        out += (f"| {key[0]} | {key[1]:g}×{key[1]:g} | {key[2]} "
+        out += (f"| {key[0]} | {key[1]:g}×{key[1]:g} | {_boxes(sel)} "
                 f"| {_fmt(statistics.median(r['build_s'] for r in sel))} "
                 f"| {_fmt(1e3 * statistics.median(q) if q else None, '.1f')} |\n")
     return out
@@ -190,6 +210,10 @@ def figure(rows: list[dict], path: Path) -> None:
                 if not pts or (xi == 1 and fams == ("forest",)):
                     continue
                 series = sorted(pts, key=lambda p: (p[xi], p[2]))
+                if xi == 1:  # per field size, the densest map (10/15, 20/100, 50/300, ...)
+                    series = [max((q for q in pts if q[1] == p[1]), key=lambda q: q[0])
+                              for p in series]
+                    series = sorted(set(series), key=lambda p: p[1])
                 (line,) = ax.plot([p[xi] for p in series], [p[2] for p in series], style,
                                   color=color, alpha=0.85, mfc="white",
                                   label=planner if fams == groups[0] else None)
@@ -197,7 +221,7 @@ def figure(rows: list[dict], path: Path) -> None:
                 ok = [p for p in series if p[3]]
                 ax.plot([p[xi] for p in ok], [p[2] for p in ok], style[-1], color=color)
     for ax, label in ((axes[0], "boxes (random-boxes, large; dashed squares: forest)"),
-                      (axes[1], "field side (units = m)")):
+                      (axes[1], "field side (units = m), the densest map of each size")):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel(label)
@@ -217,11 +241,12 @@ def _medians(rows: list[dict], planner: str,
              families: tuple[str, ...]) -> list[tuple[int, float, float, bool]]:
     """(boxes, field side, median time, at least half verified) per map of these families."""
     out = []
-    for fam, size, boxes in sorted({(r["family"], r["size"], r["boxes"]) for r in rows
-                                    if r["planner"] == planner and r["family"] in families}):
-        sel = [r for r in rows if r["planner"] == planner
-               and (r["family"], r["size"], r["boxes"]) == (fam, size, boxes)]
-        out.append((boxes, size, statistics.median(r["time_s"] for r in sel),
+    for key in sorted({_group(r) for r in rows
+                       if r["planner"] == planner and r["family"] in families}):
+        sel = [r for r in rows if r["planner"] == planner and _group(r) == key]
+        size = key[1]
+        out.append((int(statistics.median(r["boxes"] for r in sel)), size,
+                    statistics.median(r["time_s"] for r in sel),
                     sum(r["verified"] for r in sel) * 2 >= len(sel)))
     return out
 
@@ -232,26 +257,47 @@ def _ompl_ok() -> str:
     return "" if probe.returncode == 0 else (probe.stderr.strip().splitlines() or ["?"])[-1]
 
 
+def _load_rows(paths: list[str]) -> list[dict]:
+    """Rows of earlier runs; a later file's row replaces an earlier one for the same run."""
+    keyed: dict[tuple, dict] = {}
+    for path in paths:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        for r in data["rows"] if isinstance(data, dict) else data:
+            keyed[(*_group(r), r["seed"], r["planner"])] = r
+    return list(keyed.values())
+
+
+def report(rows: list[dict], header: str) -> str:
+    return (header + "\n\n" + table(rows) + "\nPRM, roadmap built once per map:\n\n"
+            + prm_table(rows))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="6 maps, 1 seed, 10 s limit")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--time-limit", type=float, default=None, help="per run (s)")
+    ap.add_argument("--verify-time", type=float, default=60.0,
+                    help="extra seconds a run may take to verify its plan")
     ap.add_argument("--planners", default=",".join(PLANNERS))
+    ap.add_argument("--families", default="", help="only these families (comma-separated)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "bench_scale.md"))
     ap.add_argument("--figure", default=str(ROOT / "docs" / "scaling.png"))
-    ap.add_argument("--from-json", help="redraw the figure from a previous run's rows")
+    ap.add_argument("--from-json", nargs="+", help="table and figure from earlier runs' rows")
     ap.add_argument("--worker", nargs=6, help=argparse.SUPPRESS)
     a = ap.parse_args()
-    if a.from_json:
-        figure(json.loads(Path(a.from_json).read_text(encoding="utf-8")), Path(a.figure))
-        return 0
     if a.worker:
         fam, size, count, seed, planner, limit = a.worker
         print(json.dumps(worker(fam, float(size), int(count), int(seed), planner,
                                 float(limit))))
         return 0
-    maps_ = QUICK if a.quick else FULL
+    if a.from_json:
+        rows = _load_rows(a.from_json)
+        _write(report(rows, "# Planning cost growth (`tools/bench_scale.py`), merged from "
+                      + ", ".join(Path(p).name for p in a.from_json)), rows, a)
+        return 0
+    maps_ = [m for m in (QUICK if a.quick else FULL)
+             if not a.families or m[0] in a.families.split(",")]
     seeds = a.seeds or (1 if a.quick else 3)
     limit = a.time_limit or (10.0 if a.quick else 30.0)
     planners = [p for p in a.planners.split(",") if p]
@@ -265,33 +311,43 @@ def main() -> int:
     if why:
         planners.remove("ompl-RRT")
         note = f"OMPL's control RRT left out: `import ompl` fails ({why}).\n"
+    rows = _run_all(maps_, seeds, planners, limit, a.verify_time)
+    header = (f"# Planning cost growth (`tools/bench_scale.py{' --quick' if a.quick else ''}`)"
+              f"\n\n{seeds} seed(s) per map, {limit:g} s time limit per run (a planner that "
+              f"ignores it is killed at +{_GRACE_S:g} s; the verifier gets {a.verify_time:g} s "
+              f"more), one subprocess per run, {os.cpu_count()} cores. Times include failed "
+              "runs. T / T_lb: flight time of verified plans over the obstacle-free per-axis "
+              "bound.\n" + note)
+    _write(report(rows, header), rows, a)
+    return 0
+
+
+def _run_all(maps_: list[tuple[str, int, int]], seeds: int, planners: list[str],
+             limit: float, verify_s: float) -> list[dict]:
     from ras_mav import maps
 
     rows = []
-    t_all = time.perf_counter()
     for fam, size, count in maps_:
         for seed in range(1, seeds + 1):
             boxes = len(maps.make_map(fam, seed, size, count).unsafe)
             for planner in planners:
-                r = run_one(fam, size, count, seed, planner, limit)
+                r = run_one(fam, size, count, seed, planner, limit, verify_s)
                 r.update(family=fam, size=size, boxes=boxes, seed=seed, planner=planner)
                 rows.append(r)
                 print(f"  {fam} {size:g} {boxes} s{seed} {planner}: {r['status']} "
                       f"verified={r['verified']} {r['time_s']:.2f}s {r['message'][:60]}",
                       file=sys.stderr, flush=True)
-    md = (f"# Planning cost growth (`tools/bench_scale.py{' --quick' if a.quick else ''}`)\n\n"
-          f"{seeds} seed(s) per map, {limit:g} s time limit per run (a planner that ignores it "
-          f"is killed at +{_GRACE_S:g} s), one subprocess per run, {os.cpu_count()} cores, "
-          f"{time.perf_counter() - t_all:.0f} s in all. Times include failed runs. "
-          "T / T_lb: flight time of verified plans over the obstacle-free per-axis bound.\n\n"
-          + note + "\n" + table(rows) + "\nPRM, roadmap built once per map:\n\n"
-          + prm_table(rows))
+    return rows
+
+
+def _write(md: str, rows: list[dict], a: argparse.Namespace) -> None:
     print(md)
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(md, encoding="utf-8")
-    Path(a.out).with_suffix(".json").write_text(json.dumps(rows, indent=1), encoding="utf-8")
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(md, encoding="utf-8")
+    out.with_suffix(".json").write_text(json.dumps({"rows": rows}, indent=1),
+                                        encoding="utf-8")
     figure(rows, Path(a.figure))
-    return 0
 
 
 if __name__ == "__main__":
