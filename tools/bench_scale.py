@@ -228,7 +228,8 @@ def figure(rows: list[dict], path: Path) -> None:
         ax.set_ylabel("planning time (s), median over seeds")
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=8)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=8)
     fig.suptitle("Planning time growth per planner (hollow: fewer than half the runs "
                  "verified; a failed run counts with the time it took)")
     fig.tight_layout()
