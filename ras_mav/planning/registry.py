@@ -9,14 +9,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
-from ras_mav.planning import multirate, optimal, routelp, rrt_paper
+from ras_mav.planning import apf, astar, multirate, optimal, prm, routelp, rrt_paper
 from ras_mav.planning.base import PlannerParams, PlannerSpec
 
 __all__ = ["DEFAULT_PLANNER", "PLANNERS", "PlannerSpec", "get", "names"]
 
 PLANNERS: Mapping[str, PlannerSpec[PlannerParams]] = MappingProxyType({
     spec.name: spec
-    for spec in (multirate.SPEC, optimal.SPEC, routelp.SPEC, rrt_paper.SPEC)
+    for spec in (multirate.SPEC, optimal.SPEC, routelp.SPEC, rrt_paper.SPEC,
+                 astar.SPEC, prm.SPEC, apf.SPEC)  # the paper's other baselines (issue 14)
 })
 DEFAULT_PLANNER = routelp.NAME
 
