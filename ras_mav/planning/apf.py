@@ -30,10 +30,9 @@ from ras_mav.planning.base import (
     PlanResult,
     PlanStatus,
     StopCondition,
-    start_problem,
+    precheck,
 )
 from ras_mav.planning.boxindex import BoxIndex, plan_from_inputs
-from ras_mav.planning.feasibility import unreachable_reason
 
 NAME = "apf"
 
@@ -83,13 +82,9 @@ def _tangent(rep: np.ndarray, to_goal: np.ndarray) -> np.ndarray:
 def solve(problem: Problem, params: ApfParams, rng: np.random.Generator,
           stop: StopCondition) -> PlanResult:
     t0 = time.perf_counter()
-    reason = start_problem(problem)
-    if reason:
-        return PlanResult(PlanStatus.INVALID_START, None, message=reason)
-    geometry = unreachable_reason(problem.with_margin(0.0))
-    if geometry:  # no path at all: say so instead of searching until the limit
-        return PlanResult(PlanStatus.INFEASIBLE, None, None, {"feasibility": "geometry"},
-                          geometry)
+    early = precheck(problem)
+    if early is not None:
+        return early
     dyn, tb = problem.dynamics, problem.target.box
     tau, u_max, v_max = dyn.tau_s, dyn.u_max, dyn.v_max
     index = BoxIndex(problem)

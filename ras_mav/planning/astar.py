@@ -27,10 +27,9 @@ from ras_mav.planning.base import (
     PlanResult,
     PlanStatus,
     StopCondition,
-    start_problem,
+    precheck,
 )
 from ras_mav.planning.boxindex import BoxIndex, plan_from_inputs
-from ras_mav.planning.feasibility import unreachable_reason
 
 NAME = "astar"
 _LEVELS = (-1, 0, 1)
@@ -57,13 +56,9 @@ Key = tuple[int, int, int, int]  # (ix, jx, iy, jy): position / q, velocity / dv
 def solve(problem: Problem, params: AstarParams, rng: np.random.Generator,
           stop: StopCondition) -> PlanResult:
     t0 = time.perf_counter()
-    reason = start_problem(problem)
-    if reason:
-        return PlanResult(PlanStatus.INVALID_START, None, message=reason)
-    geometry = unreachable_reason(problem.with_margin(0.0))
-    if geometry:  # no path at all: say so instead of searching until the limit
-        return PlanResult(PlanStatus.INFEASIBLE, None, None, {"feasibility": "geometry"},
-                          geometry)
+    early = precheck(problem)
+    if early is not None:
+        return early
     dyn = problem.dynamics
     index = BoxIndex(problem)
     brake = dyn.brake_inputs(np.array([problem.x0[1], problem.x0[3]]))

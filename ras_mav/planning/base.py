@@ -101,6 +101,22 @@ class PlannerSpec(Generic[P]):
         return self.planner(problem, params, rng, stop)
 
 
+def precheck(problem: Problem) -> PlanResult | None:
+    """The answer before any search, or None: an invalid start, or a target that no path
+    reaches at all (`feasibility.unreachable_reason`, exact; the planners would otherwise
+    search until their limit)."""
+    from ras_mav.planning.feasibility import unreachable_reason  # it imports the MILP model
+
+    reason = start_problem(problem)
+    if reason:
+        return PlanResult(PlanStatus.INVALID_START, None, message=reason)
+    geometry = unreachable_reason(problem.with_margin(0.0))
+    if geometry:
+        return PlanResult(PlanStatus.INFEASIBLE, None, None, {"feasibility": "geometry"},
+                          geometry)
+    return None
+
+
 MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin, tried in turn
 
 

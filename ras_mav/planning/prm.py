@@ -35,10 +35,9 @@ from ras_mav.planning.base import (
     PlanResult,
     PlanStatus,
     StopCondition,
-    start_problem,
+    precheck,
 )
 from ras_mav.planning.boxindex import BoxIndex, plan_from_inputs
-from ras_mav.planning.feasibility import unreachable_reason
 
 NAME = "prm"
 _CACHE: OrderedDict[tuple, Roadmap] = OrderedDict()
@@ -213,13 +212,9 @@ def roadmap_for(problem: Problem, params: PrmParams) -> tuple[Roadmap, bool]:
 
 def solve(problem: Problem, params: PrmParams, rng: np.random.Generator,
           stop: StopCondition) -> PlanResult:
-    reason = start_problem(problem)
-    if reason:
-        return PlanResult(PlanStatus.INVALID_START, None, message=reason)
-    geometry = unreachable_reason(problem.with_margin(0.0))
-    if geometry:  # no path at all: say so instead of searching until the limit
-        return PlanResult(PlanStatus.INFEASIBLE, None, None, {"feasibility": "geometry"},
-                          geometry)
+    early = precheck(problem)
+    if early is not None:
+        return early
     rm, reused = roadmap_for(problem, params)
     t0 = time.perf_counter()
     dyn = problem.dynamics

@@ -27,9 +27,8 @@ from ras_mav.planning.base import (
     PlanResult,
     PlanStatus,
     StopCondition,
-    start_problem,
+    precheck,
 )
-from ras_mav.planning.feasibility import unreachable_reason
 from ras_mav.planning.tree import PlannerTree
 
 NAME = "rrt-paper"
@@ -68,13 +67,9 @@ def solve(
     problem: Problem, params: RrtPaperParams, rng: np.random.Generator, stop: StopCondition
 ) -> PlanResult:
     t0 = time.perf_counter()
-    reason = start_problem(problem)
-    if reason:
-        return PlanResult(PlanStatus.INVALID_START, None, message=reason)
-    geometry = unreachable_reason(problem.with_margin(0.0))
-    if geometry:  # no path at all: say so instead of sampling until the limit
-        return PlanResult(PlanStatus.INFEASIBLE, None, None, {"feasibility": "geometry"},
-                          geometry)
+    early = precheck(problem)
+    if early is not None:
+        return early
 
     dyn, tgt = problem.dynamics, problem.target.box
     tau, u_max, v_max = dyn.tau_s, dyn.u_max, dyn.v_max
