@@ -15,7 +15,9 @@
 4. The plan is re-simulated and checked with the exact parabola test
    (`Problem.step_valid`); when the LPs fail (a start whose velocity fights the route, a
    route through a gap the timing cannot thread), the start's escape stop is tried with
-   the LPs, and then `multirate`'s MILP search, which solves every feasible start.
+   the LPs, and then `multirate`'s MILP search, which solves every feasible start. The LPs
+   go down the whole margin ladder before any MILP: a MILP at a large margin on a big field
+   takes minutes where the next rung's LPs take milliseconds.
 
 The clearance margin comes from the mission (`problem.margin`, its `[avoid] margin`) unless
 `margin` is set here; where it cannot be kept, the largest of a ladder of smaller margins
@@ -34,35 +36,44 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ras_mav.model import Problem
+from ras_mav.model.profile import interval_time, min_time_to_rest
 from ras_mav.plan import Plan
 from ras_mav.planning import contingency, multirate
-from ras_mav.planning.axis_lp import solve_axis
-from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
+from ras_mav.planning.axis_lp import AxisLpSolver, solve_axis
+from ras_mav.planning.base import (
+    PlannerParams,
+    PlannerSpec,
+    PlanResult,
+    PlanStatus,
+    StopCondition,
+    margin_ladder,
+    margin_note,
+    start_problem,
+)
 from ras_mav.planning.feasibility import classify
-from ras_mav.planning.milp import finish_plan, free_time
-from ras_mav.planning.registry import PlannerSpec, register
+from ras_mav.planning.milp import finish_plan, plan_valid
 from ras_mav.planning.route import (
     axis_bounds,
     geometry,
-    profile_time,
     route,
+    route_clearance,
     stop_bounds,
     timed_points,
 )
 
 NAME = "route-lp"
-_MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin
 _CONTINGENCY_UP = 6  # extra upward horizons with contingency (strides reach ~ +60 steps)
 
 
 @dataclass(frozen=True)
-class RouteLpParams:
+class RouteLpParams(PlannerParams):
     """Defaults suit the paper's field (tau = 0.1 s, 5×5 field)."""
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
     #                               mission's [avoid] margin (problem.margin)
-    max_up: int = 6  # LP horizons tried above the first estimate (growing strides: up
-    #                  to 16 steps above it, then bisected back), >= 0
+    max_up: int = 6  # LP horizons tried above the first estimate N0 (growing strides of
+    #                  max(1, N0 // 50) steps: up to 16 strides above it, then bisected
+    #                  back), >= 0
     max_down: int = 6  # LP horizons tried below a feasible one, >= 0
     estimate_scale: float = 1.0  # first horizon = scale * route time estimate, > 0
     use_cache: bool = True  # reuse the route geometry of a geometry seen before
@@ -98,29 +109,35 @@ def solve(
                                    contingency=params.contingency, coast_s=params.coast_s)
     coast = params.coast_s if params.contingency else None
     plan, used, how, lps = None, 0.0, "", 0
-    for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
+    solver = AxisLpSolver()  # one HiGHS instance for every LP of this plan
+    skipped: dict[float, str] = {}
+    extra = route_clearance(problem.dynamics)
+    ladder = list(margin_ladder(problem, preferred, skipped, extra))
+    for m, pm in ladder:  # the LPs down the whole ladder first: milliseconds a rung
         if stop.expired(0):
             break
-        pm = problem.with_margin(m)
-        if m > 0 and not pm.state_valid(pm.x0):
-            continue  # the start itself is closer than m to a box: no plan keeps m
-        plan, how, n_lp = lp_plan(pm, params, feas.escape, coast)
+        plan, how, n_lp = lp_plan(pm, params, feas.escape, coast, solver)
         lps += n_lp
-        if plan is None and params.fallback:
-            plan = multirate._plan(pm, mr, 1.0, feas.escape, stop, params.contingency)
-            how = "milp"
         if plan is not None:
             used = m
             break
-    fracs = None
+    for m, pm in ladder if plan is None and params.fallback else ():
+        if stop.expired(0):  # then the MILP (seconds a rung on big fields), largest first
+            break
+        plan = multirate.plan_at_margin(pm, mr, 1.0, feas.escape, stop, params.contingency)
+        if plan is not None:
+            used, how = m, "milp"
+            break
+    fracs: tuple[float, float, bool] | None = None
     if params.contingency and plan is not None:
         fracs = contingency.rest_fraction(problem, plan, params.coast_s)
-    if params.contingency and (plan is None or fracs[1] < 1.0):
+    if params.contingency and (plan is None or fracs is None or fracs[1] < 1.0):
         # the stop bounds found nothing complete (a moving start, through its escape):
         # multirate's cruise-speed ladder, and the plan with more clear stops is kept
         res = _delegate(problem, params, preferred, rng, stop)
         frac_mr = res.stats.get("contingency_fraction_after_start")
-        if res.plan is not None and (plan is None or (frac_mr or 0.0) > fracs[1]):
+        if res.plan is not None and (plan is None or fracs is None
+                                     or (frac_mr or 0.0) > fracs[1]):
             res.stats["planning_time_s"] = time.perf_counter() - t0
             res.stats["lp_solves"] = lps
             return res
@@ -129,12 +146,12 @@ def solve(
         return PlanResult(PlanStatus.TIMEOUT, None, None, stats,
                           "no plan found within the step and time limits")
     stats.update(margin_used=used, margin_preferred=preferred, method=how,
+                 margins_skipped={f"{m:g}": why for m, why in skipped.items()},
                  n_steps=plan.n_steps, contingency_fraction=fracs[0] if fracs else None,
                  contingency_fraction_after_start=fracs[1] if fracs else None)
     plan.planner, plan.params = NAME, asdict(params)
     plan.stats = {**plan.stats, **stats}
-    note = f"margin {used:g}" + ("" if used == preferred else
-                                 f" (preferred {preferred:g} does not work)")
+    note = margin_note(used, preferred, skipped)
     if fracs is not None:
         note += ", " + contingency.note(fracs)
     return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,
@@ -155,29 +172,40 @@ def _delegate(problem, params, preferred, rng, stop) -> PlanResult:
 
 def lp_plan(
     problem: Problem, params: RouteLpParams, escape: np.ndarray | None = None,
-    coast_s: float | None = None,
+    coast_s: float | None = None, solver: AxisLpSolver | None = None,
 ) -> tuple[Plan | None, str, int]:
     """(plan, "lp" or "lp+escape", LP solves): the LP path alone, no MILP.
 
     coast_s: also give every sample after the first a clear failsafe stop (that coast, then
-    full braking); the escape stop of a moving start, if used, is not constrained."""
-    inputs, n_lp = lp_inputs(problem, problem.x0, params, coast_s)
-    how = "lp"
-    if inputs is None and escape is not None and len(escape):
+    full braking); the escape stop of a moving start, if used, is not constrained.
+    solver: the LP solver to use (a new one if None)."""
+    solver = solver or AxisLpSolver()
+    inputs, n_lp = lp_inputs(problem, problem.x0, params, coast_s, solver)
+    plan = _checked(problem, inputs)
+    if plan is not None:
+        return plan, "lp", n_lp
+    if escape is not None and len(escape):  # the LPs failed, or their plan left the target
         rest = problem.dynamics.rollout(problem.x0, escape)[-1]
         rest[[1, 3]] = 0.0
-        tail, more = lp_inputs(problem, rest, params, coast_s)
+        tail, more = lp_inputs(problem, rest, params, coast_s, solver)
         n_lp += more
-        if tail is not None:
-            inputs, how = np.vstack([escape, tail]), "lp+escape"
+        plan = _checked(problem, None if tail is None else np.vstack([escape, tail]))
+        if plan is not None:
+            return plan, "lp+escape", n_lp
+    return None, "", n_lp
+
+
+def _checked(problem: Problem, inputs: np.ndarray | None) -> Plan | None:
+    """The finished plan of these inputs if it passes the exact check, else None."""
     if inputs is None:
-        return None, "", n_lp
+        return None
     plan = finish_plan(problem, inputs, NAME, {}, {})
-    return (plan, how, n_lp) if plan_valid(problem, plan) else (None, "", n_lp)
+    return plan if plan_valid(problem, plan) else None
 
 
 def lp_inputs(
     problem: Problem, x0: np.ndarray, params: RouteLpParams, coast_s: float | None = None,
+    solver: AxisLpSolver | None = None,
 ) -> tuple[np.ndarray | None, int]:
     """(inputs (N+1, 2) reaching the target at N and braking to rest, or None; LP count).
 
@@ -186,6 +214,7 @@ def lp_inputs(
     the route's full-speed timing underestimates the slower plan.
     """
     dyn, tb = problem.dynamics, problem.target.box
+    lp = solver or AxisLpSolver()
     geo = geometry(problem, params.use_cache)
     path = route(geo, x0[[0, 2]])
     if path is None:
@@ -195,9 +224,10 @@ def lp_inputs(
     s0 = float(np.dot(x0[[1, 3]], seg / scale) / max(np.dot(seg / scale, seg / scale), 1e-12)) \
         if scale > 0 else 0.0
     length = float(np.sum(np.max(np.abs(np.diff(path, axis=0)), axis=1)))
-    t_route = profile_time(length, s0, dyn.u_max, dyn.v_max)
-    t_axes = (free_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
-              free_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
+    s0 = min(max(s0, 0.0), dyn.v_max)  # the route is timed from rest or moving along it
+    t_route = min_time_to_rest(length, s0, dyn.u_max, dyn.v_max)
+    t_axes = (interval_time(float(x0[0]), float(x0[1]), tb.x_lo, tb.x_hi, dyn.u_max, dyn.v_max),
+              interval_time(float(x0[2]), float(x0[3]), tb.y_lo, tb.y_hi, dyn.u_max, dyn.v_max))
     t_free = max(t_axes)
     order = (0, 1) if t_axes[0] >= t_axes[1] else (1, 0)  # the critical axis fails first
     n_free = max(1, int(math.floor(t_free / dyn.tau_s)) - 1)
@@ -220,9 +250,10 @@ def lp_inputs(
         for axis in order:
             ip, iv = 2 * axis, 2 * axis + 1
             count += 1
-            stop = None if stops is None else (stops[0][:, axis], stops[1][:, axis], coast_s)
+            stop = (None if stops is None or coast_s is None
+                    else (stops[0][:, axis], stops[1][:, axis], coast_s))
             u = solve_axis(float(x0[ip]), float(x0[iv]), lo[:, axis], hi[:, axis], n,
-                           dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol, stop)
+                           dyn.tau_s, dyn.u_max, dyn.v_max, problem.target.v_tol, stop, lp)
             if u is None:
                 return None
             out[:, axis] = u
@@ -230,11 +261,12 @@ def lp_inputs(
 
     best, n, bad = None, n0, n0 - 1
     max_up = params.max_up if coast_s is None else params.max_up + _CONTINGENCY_UP
-    for i in range(max_up + 1):  # upward, in growing strides: 1, 1, 2, 3, 4, ...
+    base = max(1, n0 // 50)  # long routes miss their estimate by a fraction, not a count
+    for i in range(max_up + 1):  # upward, in growing strides: 1, 1, 2, 3, 4, ... (x base)
         best = attempt(n)
         if best is not None:
             break
-        bad, n = n, n + max(1, i)
+        bad, n = n, n + base * max(1, i)
     if best is None:
         return None, count
     while n - bad > 1:  # bisect back between the last refuted horizon and the feasible one
@@ -254,52 +286,7 @@ def lp_inputs(
     return best, count
 
 
-def plan_valid(problem: Problem, plan: Plan) -> bool:
-    """The planner's own exact check (the verifier is the independent one), vectorised.
-
-    Each step's exact per-axis position range (ends and the vertex of its parabola) is
-    compared with the field and the margin-inflated boxes; only the steps whose range meets
-    a box go through the exact parabola test `Box.step_touches`.
-    """
-    dyn, x, u = problem.dynamics, plan.states, plan.inputs
-    if len(u) == 0 or not all(problem.in_domain(s) for s in (x[0], x[-1])):
-        return False
-    tol = 1e-9
-    if np.any(np.abs(x[:, [1, 3]]) > dyn.v_max + tol) or np.any(np.abs(u) > dyn.u_max + tol):
-        return False
-    lo, hi = _step_ranges(x, u, dyn.tau_s)
-    f = problem.field
-    if (np.any(lo[:, 0] < f.x_lo - tol) or np.any(hi[:, 0] > f.x_hi + tol)
-            or np.any(lo[:, 1] < f.y_lo - tol) or np.any(hi[:, 1] > f.y_hi + tol)):
-        return False
-    for b in problem.planning_boxes:
-        near = ((hi[:, 0] >= b.x_lo - 1e-12) & (lo[:, 0] <= b.x_hi + 1e-12)
-                & (hi[:, 1] >= b.y_lo - 1e-12) & (lo[:, 1] <= b.y_hi + 1e-12))
-        for k in np.nonzero(near)[0]:
-            px, vx, py, vy = (float(c) for c in x[k])
-            if b.step_touches(px, vx, py, vy, float(u[k, 0]), float(u[k, 1]), dyn.tau_s):
-                return False
-    tail = x[plan.reach_index:]
-    return bool(all(problem.in_target(s) for s in tail)
-                and np.max(np.abs(x[-1, [1, 3]])) <= 1e-6)
-
-
-def _step_ranges(x: np.ndarray, u: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per step (N,) and axis: the smallest and largest position over t in [0, tau]."""
-    p0, v0 = x[:-1][:, [0, 2]], x[:-1][:, [1, 3]]
-    p1 = x[1:][:, [0, 2]]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_star = np.where(u != 0, -v0 / np.where(u != 0, u, 1.0), -1.0)
-    inner = (t_star > 0) & (t_star < tau)
-    peak = p0 + v0 * t_star + 0.5 * u * t_star**2
-    lo = np.where(inner, np.minimum(np.minimum(p0, p1), peak), np.minimum(p0, p1))
-    hi = np.where(inner, np.maximum(np.maximum(p0, p1), peak), np.maximum(p0, p1))
-    return lo, hi
-
-
-register(
-    PlannerSpec(
-        NAME, solve, RouteLpParams,
-        "route-guided per-axis LPs (cached geometry), multirate MILP fallback; reasons, margins",
-    )
+SPEC = PlannerSpec(
+    NAME, solve, RouteLpParams,
+    "route-guided per-axis LPs (cached geometry), multirate MILP fallback; reasons, margins",
 )

@@ -21,8 +21,14 @@ import numpy as np
 
 from ras_mav.model import Problem
 from ras_mav.plan import Plan
-from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
-from ras_mav.planning.registry import PlannerSpec, register
+from ras_mav.planning.base import (
+    PlannerParams,
+    PlannerSpec,
+    PlanResult,
+    PlanStatus,
+    StopCondition,
+    precheck,
+)
 from ras_mav.planning.tree import PlannerTree
 
 NAME = "rrt-paper"
@@ -30,7 +36,7 @@ _BLOCK = 1024  # random draws are made in blocks, so a seed fixes the whole run
 
 
 @dataclass(frozen=True)
-class RrtPaperParams:
+class RrtPaperParams(PlannerParams):
     """Parameters the paper names, with its values as defaults."""
 
     max_iterations: int = 10_000  # Algorithm 1's loop bound
@@ -61,9 +67,9 @@ def solve(
     problem: Problem, params: RrtPaperParams, rng: np.random.Generator, stop: StopCondition
 ) -> PlanResult:
     t0 = time.perf_counter()
-    reason = start_problem(problem)
-    if reason:
-        return PlanResult(PlanStatus.INVALID_START, None, message=reason)
+    early = precheck(problem)
+    if early is not None:
+        return early
 
     dyn, tgt = problem.dynamics, problem.target.box
     tau, u_max, v_max = dyn.tau_s, dyn.u_max, dyn.v_max
@@ -134,15 +140,17 @@ def solve(
         )
     path = _extract_path(parent, goal)  # Algorithm 3
     reach_inputs = inputs[path[1:]]
+    assert stay_inputs is not None  # a goal node is one whose stay certified
     all_inputs = np.vstack([reach_inputs, stay_inputs])
     all_states = dyn.rollout(problem.x0, all_inputs)
-    in_xt = [k for k in range(len(path) - 1, len(all_states)) if problem.in_target(all_states[k])]
+    in_target = [k for k in range(len(path) - 1, len(all_states))
+                 if problem.in_target(all_states[k])]
     plan = Plan(
         tau_s=tau,
         x0=np.asarray(problem.x0, float).copy(),
         inputs=all_inputs,
         states=all_states,
-        reach_index=in_xt[0],
+        reach_index=in_target[0],
         planner=NAME,
         params=asdict(params),
         stats=stats,
@@ -197,9 +205,7 @@ def _extract_path(parent: np.ndarray, goal: int) -> list[int]:
     return path[::-1]
 
 
-register(
-    PlannerSpec(
-        NAME, solve, RrtPaperParams,
-        "the paper's RRT (Algorithms 1-4): goal bias, proportional steering, velocity rule",
-    )
+SPEC = PlannerSpec(
+    NAME, solve, RrtPaperParams,
+    "the paper's RRT (Algorithms 1-4): goal bias, proportional steering, velocity rule",
 )
