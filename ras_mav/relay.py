@@ -20,9 +20,11 @@ import select
 import socket
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
+
+from ras_mav.errors import UsageError
 
 UP = "ground_to_vehicle"
 DOWN = "vehicle_to_ground"
@@ -228,3 +230,37 @@ def parse_outage(text: str) -> tuple[float, float]:
     if not all(math.isfinite(v) or v == math.inf for v in value):
         raise ValueError(text)
     return value
+
+
+_FAULT_KEYS = {f.name for f in fields(Faults)}
+
+
+def parse_faults(items: list[str]) -> tuple[Faults, Faults]:
+    """`--fault DIR:KEY=VALUE` items (the relay's grammar, also a campaign's `relay` list)
+    as the (up, down) faults; UsageError naming --fault for a bad item."""
+    values: dict[str, dict[str, object]] = {"up": {}, "down": {}}
+    for item in items:
+        direction, _, rest = item.partition(":")
+        key, _, raw = rest.partition("=")
+        if direction not in ("up", "down", "both") or not raw:
+            raise UsageError("--fault", "DIR:KEY=VALUE with DIR up, down or both", item)
+        key = "outages" if key == "outage" else key
+        if key not in _FAULT_KEYS:
+            keys = sorted(_FAULT_KEYS - {"outages"})
+            raise UsageError("--fault", f"a key among {keys} or outage", key)
+        try:
+            value: object = parse_outage(raw) if key == "outages" else float(raw)
+        except ValueError:
+            what = "START,DURATION seconds" if key == "outages" else "a number"
+            raise UsageError("--fault", f"{key}={what}", raw) from None
+        if key != "outages" and not math.isfinite(value):  # type: ignore[arg-type]
+            raise UsageError("--fault", f"a finite {key}", raw)
+        for d in (("up", "down") if direction == "both" else (direction,)):
+            if key == "outages":
+                values[d]["outages"] = (*values[d].get("outages", ()), value)  # type: ignore
+            else:
+                values[d][key] = value
+    try:
+        return Faults(**values["up"]), Faults(**values["down"])  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise UsageError("--fault", "valid fault values", str(exc)) from None

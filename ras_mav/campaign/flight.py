@@ -125,8 +125,7 @@ def fly(req: FlightRequest) -> FlightOutcome:
 
 def _faults(items: tuple[str, ...], speed: float):
     """The relay's faults, from vehicle seconds to wall seconds."""
-    from ras_mav.cli.relay import parse_faults  # the relay's own grammar
-    from ras_mav.relay import Faults
+    from ras_mav.relay import Faults, parse_faults  # the relay's own grammar
 
     def scaled(f: Faults) -> Faults:
         return Faults(**{**asdict(f), "delay_s": f.delay_s / speed, "jitter_s": f.jitter_s / speed,

@@ -260,7 +260,7 @@ def _fault(r: _Keys, t: dict[str, Any], key: str) -> FaultLevel:
     r.expect(isinstance(items, list) and all(isinstance(i, str) for i in items),
              f"{key}.relay", 'a list of relay faults ("both:loss=0.2"; [] = a direct link)',
              items if items is not None else "nothing")
-    from ras_mav.cli.relay import parse_faults  # the relay's own grammar, one parser for both
+    from ras_mav.relay import parse_faults  # the relay's own grammar, one parser for both
 
     try:
         parse_faults(list(items or []))

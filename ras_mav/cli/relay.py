@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
 import signal
 import sys
 import time
@@ -12,9 +10,7 @@ import time
 from ras_mav.cli._common import SEED, number
 from ras_mav.errors import UsageError
 from ras_mav.fileio import check_output, write_json_atomic
-from ras_mav.relay import Faults, Relay, parse_outage
-
-_KEYS = {f.name for f in dataclasses.fields(Faults)}
+from ras_mav.relay import Relay, parse_faults
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -39,35 +35,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stats-json", metavar="FILE",
                    help="write the counters here every second and at exit")
     p.set_defaults(run=run)
-
-
-def parse_faults(items: list[str]) -> tuple[Faults, Faults]:
-    values: dict[str, dict[str, object]] = {"up": {}, "down": {}}
-    for item in items:
-        direction, _, rest = item.partition(":")
-        key, _, raw = rest.partition("=")
-        if direction not in ("up", "down", "both") or not raw:
-            raise UsageError("--fault", "DIR:KEY=VALUE with DIR up, down or both", item)
-        key = "outages" if key == "outage" else key
-        if key not in _KEYS:
-            raise UsageError("--fault", f"a key among {sorted(_KEYS - {'outages'})} or outage",
-                             key)
-        try:
-            value: object = parse_outage(raw) if key == "outages" else float(raw)
-        except ValueError:
-            what = "START,DURATION seconds" if key == "outages" else "a number"
-            raise UsageError("--fault", f"{key}={what}", raw) from None
-        if key != "outages" and not math.isfinite(value):  # type: ignore[arg-type]
-            raise UsageError("--fault", f"a finite {key}", raw)
-        for d in (("up", "down") if direction == "both" else (direction,)):
-            if key == "outages":
-                values[d]["outages"] = (*values[d].get("outages", ()), value)  # type: ignore
-            else:
-                values[d][key] = value
-    try:
-        return Faults(**values["up"]), Faults(**values["down"])  # type: ignore[arg-type]
-    except ValueError as exc:
-        raise UsageError("--fault", "valid fault values", str(exc)) from None
 
 
 def _address(text: str) -> tuple[str, int]:
