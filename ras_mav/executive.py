@@ -42,11 +42,11 @@ _BEFORE_STREAM = ("connect", "preflight", "arm", "takeoff", "prime", "goto")
 
 def fly(mission: Mission, plan: Plan, link: Link, recorder: Recorder, *, hold: bool = False,
         speed: float | None = None, progress: Callable[[str], None] | None = None,
-        heartbeat_timeout_s: float = 5.0) -> FlightResult:
+        heartbeat_timeout_s: float = 5.0, target_system: int | None = None) -> FlightResult:
     """Fly `plan` for `mission` over `link`, recording to `recorder` (already started).
-    Every wait runs on the link's Clock."""
+    Every wait runs on the link's Clock; `target_system` picks the vehicle among several."""
     return _Flight(mission, plan, link, recorder, hold, speed, progress,
-                   heartbeat_timeout_s).run()
+                   heartbeat_timeout_s, target_system).run()
 
 
 def _refused(what: str, r: ActionResult) -> Abort:
@@ -78,14 +78,14 @@ def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopi
 class _Flight:
     def __init__(self, mission: Mission, plan: Plan, link: Link, rec: Recorder, hold: bool,
                  speed: float | None, progress: Callable[[str], None] | None,
-                 heartbeat_timeout_s: float) -> None:
+                 heartbeat_timeout_s: float, target_system: int | None = None) -> None:
         self.m, self.plan, self.link = mission, plan, link
         self.hold_at_end = hold or not mission.flight.land
         self.hb_timeout = heartbeat_timeout_s
         self.progress = progress or (lambda line: None)
         self.topics = FlightTopics(rec, link.clock, self.progress)
         self.v = Vehicle(link, self.topics, speed, mission.flight.track_error_max_m,
-                         tick=self._tick)
+                         tick=self._tick, target_system=target_system)
         self.tel, self.action, self.off = self.v.tel, self.v.action, self.v.off
         self.phase = "connect"
         self.limits = DEFAULT_LIMITS
@@ -125,7 +125,8 @@ class _Flight:
         flight_s = max(0.0, states[-1].t_s - t0) if states and self.stream else 0.0
         return FlightResult(ok, completed, reason, verdict, self.stream, persona,
                             self.v.watchdog.max_track_error_m, self.off.skipped,
-                            list(self.off.send_mono_ns), flight_s, interrupted)
+                            list(self.off.send_mono_ns), flight_s, interrupted,
+                            self.tel.lock.foreign())
 
     # -- the phases ----------------------------------------------------------------------
     def _connect(self) -> None:

@@ -109,3 +109,10 @@ def _default(obj: Any) -> Any:
     if isinstance(obj, np.generic):
         return obj.item()
     return str(obj)
+
+
+def add_target_system(p: argparse.ArgumentParser, what: str) -> None:
+    """`--target-system N`: the vehicle's MAVLink system id, where several share a link."""
+    p.add_argument("--target-system", type=number(1, 255, integer=True), default=None,
+                   metavar="N", help=f"{what} the vehicle with MAVLink system id N (1-255); "
+                   "without it, more than one autopilot heartbeating on the link is refused")

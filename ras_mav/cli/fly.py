@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ras_mav import fileio
-from ras_mav.cli._common import hard_deadline, in_range, print_json
+from ras_mav.cli._common import add_target_system, hard_deadline, in_range, print_json
 from ras_mav.cli._planning import add_planning_options, planning_choice
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
@@ -72,6 +72,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--foxglove", nargs="?", type=int, const=8765, metavar="PORT",
                    help="serve the flight live to Foxglove (WebSocket, ws://127.0.0.1:PORT, "
                    "default 8765; 0 picks a free port); needs ras-mav[live]")
+    add_target_system(p, "fly")
     add_planning_options(p.add_argument_group("planning (a mission source; as in `plan`)"))
     p.set_defaults(run=run)
 
@@ -187,7 +188,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
             rec.metadata("sitl", sitl_meta)
         try:
             result = fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
-                         progress=progress, heartbeat_timeout_s=args.timeout)
+                         progress=progress, heartbeat_timeout_s=args.timeout,
+                         target_system=args.target_system)
         except LinkError as exc:
             rec.log(f"error: {exc}", 4)
             raise
@@ -270,6 +272,10 @@ def _report(result: FlightResult, log: Path, as_json: bool, log_problem: str | N
         print(f"  flown verdict: {'SATISFIED' if result.verdict.ok else 'FAILED'}")
         for line in result.verdict.summary_lines():
             print("  " + line)
+    if result.foreign_frames:
+        print(f"  link: {sum(result.foreign_frames.values())} frames from other systems "
+              "ignored (" + ", ".join(f"system {s}: {n}" for s, n in
+                                      result.foreign_frames.items()) + ")")
     if log_problem is not None:
         print(f"  log incomplete: {log_problem} ({log})")
     else:

@@ -22,6 +22,7 @@ class FlightResult:
     send_mono_ns: list[int] = field(default_factory=list)
     flight_time_s: float = 0.0  # vehicle time from stream start to end of stay
     interrupted: bool = False
+    foreign_frames: dict[int, int] = field(default_factory=dict)  # other systems', by sysid
 
     def to_dict(self) -> dict[str, Any]:
         return {"ok": self.ok, "completed": self.completed, "reason": self.reason,
@@ -29,6 +30,7 @@ class FlightResult:
                 "skipped_setpoints": self.skipped_setpoints,
                 "flight_time_s": self.flight_time_s, "interrupted": self.interrupted,
                 "stretch": self.stream.stretch if self.stream else None,
+                "foreign_frames": {str(k): v for k, v in self.foreign_frames.items()},
                 "verdict": self.verdict.to_dict() if self.verdict else None}
 
 

@@ -68,8 +68,18 @@ class FlightTopics:
                                          "phase": name, "detail": detail})
 
     def vehicle(self, sysid: int, compid: int, persona: str, vehicle_type: int) -> None:
+        self.rec.vehicle_sysid = sysid  # /vehicle/fix from this system only
         self.rec.metadata("vehicle", {"sysid": str(sysid), "compid": str(compid),
                                       "autopilot": persona, "type": str(vehicle_type)})
+
+    def foreign(self, sysid: int, compid: int, name: str) -> None:
+        """The first frame of another system after the lock (counted, never used)."""
+        self.say(f"ignoring system {sysid} (not the vehicle): its frames are counted, never "
+                 f"used (first: {name} from {sysid}/{compid})", schemas.WARNING)
+
+    def lock(self, summary: dict[str, str]) -> None:
+        """Which system was the vehicle and how many frames came from others (`lock`)."""
+        self.rec.metadata("lock", summary)
 
     def stream(self, blob: dict[str, Any]) -> None:
         """The compiled setpoint stream, attached as JSON."""

@@ -26,13 +26,16 @@ from ras_mav.setpoints import SetpointStream, VehicleLimits
 
 class Vehicle:
     """`speed` is the SITL's speed factor if known (else the vehicle clock estimates it);
-    `tick` runs every half second while a phase waits (the operator's progress line)."""
+    `tick` runs every half second while a phase waits (the operator's progress line);
+    `target_system` picks the vehicle when several autopilots share the link (link/lock.py)."""
 
     def __init__(self, link: Link, topics: FlightTopics, speed: float | None,
-                 track_error_max_m: float, tick: Callable[[], None] | None = None) -> None:
+                 track_error_max_m: float, tick: Callable[[], None] | None = None,
+                 target_system: int | None = None) -> None:
         self.link, self.topics = link, topics
         self.tel = Telemetry(link, VehicleClock(speed, link.clock), on_state=topics.state,
-                             on_statustext=topics.statustext)
+                             on_statustext=topics.statustext, target_system=target_system,
+                             on_foreign=lambda f: topics.foreign(f.sysid, f.compid, f.name))
         self.action = Action(link, self.tel)
         self.off = Offboard(link, self.tel, self.action, on_sent=topics.setpoint)
         self.watchdog = Watchdog(link.clock, self._observe, self.tel.modes.offboard,
@@ -122,6 +125,7 @@ class Vehicle:
     def close(self) -> None:
         self.off.stop()
         self.tel.close()
+        self.topics.lock(self.tel.lock.summary())
 
     def _observe(self, track: bool) -> Observation:
         st, err = self.tel.state, None

@@ -1,5 +1,8 @@
 """Telemetry: the latest VehicleState, the vehicle's identity and clock, and waits on them.
 
+Which system is the vehicle is the VehicleLock's decision (link/lock.py): until it is made
+no frame changes the state, and after it only the locked system's frames do.
+
 The vehicle's clock is what setpoints are scheduled on: LOCAL_POSITION_NED carries
 time_boot_ms, and the VehicleClock (link/vehicle_clock.py) maps it to the ground's
 monotonic clock. Waits run on the link's Clock.
@@ -10,11 +13,13 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ras_mav.errors import LinkError
 from ras_mav.link import _protocol as protocol
+from ras_mav.link.lock import Identity, VehicleLock, is_autopilot, window_s
 from ras_mav.link.transport import Link, MavFrame
 from ras_mav.link.vehicle_clock import VehicleClock
 
@@ -40,20 +45,6 @@ class VehicleState:
 
 
 @dataclass
-class Identity:
-    """From the first vehicle HEARTBEAT."""
-
-    sysid: int
-    compid: int
-    autopilot: int
-    vehicle_type: int
-
-    @property
-    def persona(self) -> str:
-        return protocol.persona_name(self.autopilot)
-
-
-@dataclass
 class _Latest:
     armed: bool = False
     mode: str = ""
@@ -70,10 +61,15 @@ class Telemetry:
 
     def __init__(self, link: Link, clock: VehicleClock | None = None,
                  on_state: Callable[[VehicleState], None] | None = None,
-                 on_statustext: Callable[[str, int], None] | None = None) -> None:
+                 on_statustext: Callable[[str, int], None] | None = None,
+                 target_system: int | None = None,
+                 on_foreign: Callable[[MavFrame], None] | None = None) -> None:
         self.link = link
         self.clock = clock or VehicleClock(clock=link.clock)
-        self.identity: Identity | None = None
+        self.lock = VehicleLock(target_system)
+        self.identity: Identity | None = None  # set by wait_heartbeat, from the lock
+        self._on_foreign = on_foreign
+        self._told: set[int] = set()  # foreign systems already reported
         self.modes = protocol.PX4_MODES
         self._on_state = on_state
         self._on_text = on_statustext
@@ -127,10 +123,24 @@ class Telemetry:
         return True
 
     def wait_heartbeat(self, timeout_s: float) -> Identity:
-        if not self.wait(lambda t: t.identity is not None, timeout_s):
-            raise LinkError(f"{self.link.url}: no heartbeat from a vehicle within {timeout_s:g} s")
-        assert self.identity is not None
-        return self.identity
+        """Lock onto the vehicle (link/lock.py): its first heartbeat (the target system's if
+        one was given) within timeout_s, then, without a target, one heartbeat period more
+        to hear any other autopilot. LinkError if none; VehiclesError if several."""
+        lock = self.lock
+        if not self.wait(lambda t: lock.ready, timeout_s):
+            raise LinkError(f"{self.link.url}: {lock.missing()} within {timeout_s:g} s")
+        if lock.target_system is None and lock.first_candidate_mono_ns is not None:
+            self.link.clock.sleep_until(lock.first_candidate_mono_ns / 1e9
+                                        + window_s(self.clock.rate))
+        ident = lock.decide(self.link.url)
+        with self._cond:
+            self.modes = protocol.mode_map(ident.autopilot)
+            hb = lock.last_heartbeat.get(ident.sysid)
+            if hb is not None:
+                self._heartbeat(hb)
+            self.identity = ident
+            self._cond.notify_all()
+        return ident
 
     def request_param(self, name: str, timeout_s: float = 1.5) -> float | None:
         ident = self.identity
@@ -138,7 +148,8 @@ class Telemetry:
             return None
         for _ in range(2):
             frame = self.link.wait_for(
-                lambda f: f.name == "PARAM_VALUE" and _param_id(f.msg.param_id) == name,
+                lambda f: f.name == "PARAM_VALUE" and f.sysid == ident.sysid
+                and _param_id(f.msg.param_id) == name,
                 timeout_s, send=self.link._mav.param_request_read_encode(
                     ident.sysid, ident.compid, name.encode("ascii"), -1))
             if frame is not None:
@@ -160,22 +171,21 @@ class Telemetry:
 
     # -- reader thread -------------------------------------------------------------------
     def _on_frame(self, frame: MavFrame) -> None:
+        ident = self.identity
+        vehicle = self.lock.observe(frame)  # counts every frame, candidates before the lock
+        if ident is None:
+            with self._cond:
+                self._cond.notify_all()  # a wait on the lock re-checks
+            return
+        if not vehicle:
+            self._foreign(frame, ident)
+            return
         msg, name = frame.msg, frame.name
         latest = self._latest
         if name == "HEARTBEAT":
-            if msg.type in (protocol.MAV_TYPE_GCS, protocol.MAV_TYPE_ONBOARD_CONTROLLER) or \
-                    msg.autopilot == protocol.MAV_AUTOPILOT_INVALID:
+            if not is_autopilot(msg) or frame.compid != ident.compid:
                 return
-            if self.identity is None:
-                self.identity = Identity(frame.sysid, frame.compid, msg.autopilot, msg.type)
-                self.modes = protocol.mode_map(msg.autopilot)
-            elif frame.sysid != self.identity.sysid:
-                return
-            latest.armed = bool(msg.base_mode & protocol.MAV_MODE_FLAG_SAFETY_ARMED)
-            latest.custom_mode = msg.custom_mode
-            latest.mode = self.modes.name_of(msg.custom_mode)
-        elif self.identity is None or frame.sysid != self.identity.sysid:
-            return
+            self._heartbeat(msg)
         elif name == "LOCAL_POSITION_NED":
             t_s = msg.time_boot_ms / 1000.0
             self.clock.add(frame.t_mono_ns / 1e9, t_s)
@@ -203,6 +213,20 @@ class Telemetry:
             self._on_text(text.rstrip("\x00"), int(msg.severity))
         with self._cond:
             self._cond.notify_all()
+
+
+    def _heartbeat(self, msg: Any) -> None:
+        latest = self._latest
+        latest.armed = bool(msg.base_mode & protocol.MAV_MODE_FLAG_SAFETY_ARMED)
+        latest.custom_mode = msg.custom_mode
+        latest.mode = self.modes.name_of(msg.custom_mode)
+
+    def _foreign(self, frame: MavFrame, ident: Identity) -> None:
+        """A frame of another system: ignored (the lock counts it); the first of each such
+        system after the lock is reported."""
+        if frame.crc_ok and frame.sysid not in self._told and self._on_foreign is not None:
+            self._told.add(frame.sysid)
+            self._on_foreign(frame)
 
 
 def _param_id(raw: object) -> str:

@@ -108,6 +108,7 @@ class Recorder:
         self.wall_minus_mono_ns = time.time_ns() - time.monotonic_ns()
         self.start_mono_ns = time.monotonic_ns()
         self.messages_written = 0
+        self.vehicle_sysid: int | None = None  # once locked: /vehicle/fix from it alone
         self._sinks: list[Sink] = []
         self.sink_errors: list[str] = []
         self._pending_max_ns = self._complete_ns = self.start_mono_ns
@@ -314,7 +315,8 @@ class Recorder:
                 write(schemas.decoded_topic(f.direction, f.name),
                       {"index": f.index, "t_mono_ns": f.t_mono_ns, "seq": f.seq, **fields},
                       f.t_mono_ns)
-                if f.name == "GLOBAL_POSITION_INT" and f.direction == "rx":
+                if f.name == "GLOBAL_POSITION_INT" and f.direction == "rx" and \
+                        self.vehicle_sysid in (None, f.sysid):
                     fix = schemas.location_fix(fields, f.t_mono_ns + self.wall_minus_mono_ns)
                     write(schemas.VEHICLE_FIX, fix, f.t_mono_ns)
         elif kind == "log":
