@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ras_mav.analyze.spec import Timing, Track, stream_mask
+from ras_mav.analyze.spec import Timing, Track, stream_mask, vehicle_sysid
 from ras_mav.link import _protocol as protocol
 from ras_mav.record import FlightLog, schemas
 
@@ -148,9 +148,24 @@ class LinkStats:
     peers: list[dict[str, Any]]
     bad_frames: int  # rx bytes that did not parse or failed their CRC
     commands: list[dict[str, Any]]  # each COMMAND_LONG: command, result, latency_wall_ms
+    vehicle_sysid: int | None = None  # the system the ground locked onto (None: unknown)
+    foreign_frames: int = 0  # rx frames from any other system (never used by the ground)
+    foreign_by_system: dict[int, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        return {**self.__dict__,
+                "foreign_by_system": {str(k): v for k, v in self.foreign_by_system.items()}}
+
+
+def _foreign(log: FlightLog, me: int | None) -> dict[int, int]:
+    """rx frames (parsed) per system other than the vehicle's."""
+    counts: dict[int, int] = {}
+    if me is None:
+        return counts
+    for f in log.frames:
+        if f.direction == "rx" and f.crc_ok and f.sysid != me:
+            counts[f.sysid] = counts.get(f.sysid, 0) + 1
+    return dict(sorted(counts.items()))
 
 
 def link_stats(log: FlightLog) -> LinkStats:
@@ -194,7 +209,9 @@ def link_stats(log: FlightLog) -> LinkStats:
                                                                    str(ack.get("result"))),
             "latency_wall_ms": None if ack is None else (ack["t_mono_ns"] - d["t_mono_ns"]) / 1e6,
         })
-    return LinkStats(peers, bad, commands)
+    me = vehicle_sysid(log)
+    foreign = _foreign(log, me)
+    return LinkStats(peers, bad, commands, me, sum(foreign.values()), foreign)
 
 
 _CMD_NAMES = {protocol.CMD_NAV_LAND: "NAV_LAND", protocol.CMD_NAV_TAKEOFF: "NAV_TAKEOFF",
@@ -215,16 +232,20 @@ class Event:
 
 
 def timeline(log: FlightLog, timing: Timing) -> list[Event]:
-    """Mode and arming changes (vehicle HEARTBEATs), phases, failsafes, STATUSTEXT, log lines."""
+    """Mode and arming changes (the vehicle's HEARTBEATs, no other system's), phases,
+    failsafes, STATUSTEXT, log lines."""
 
     def at(mono_ns: int) -> float:
         return float(timing.clock.vehicle_s(mono_ns) - timing.t0_vehicle_s)
 
     events: list[Event] = []
     mode, armed = None, None
+    me = vehicle_sysid(log)
+    sysid_of = {f.index: f.sysid for f in log.frames if f.direction == "rx"} if me else {}
     for m in log.messages.get(schemas.decoded_topic("rx", "HEARTBEAT"), []):
         d = m.data
-        if d.get("autopilot") == protocol.MAV_AUTOPILOT_INVALID:
+        if d.get("autopilot") == protocol.MAV_AUTOPILOT_INVALID or \
+                (me is not None and sysid_of.get(int(d.get("index", -1)), me) != me):
             continue
         name = protocol.mode_map(d.get("autopilot", 0)).name_of(int(d.get("custom_mode", 0)))
         arm = bool(int(d.get("base_mode", 0)) & protocol.MAV_MODE_FLAG_SAFETY_ARMED)

@@ -168,6 +168,10 @@ def markdown(report: FlightReport, baseline: list[dict[str, Any]] | None = None)
     loss = ", ".join(f"{p['direction']} {p['sysid']}/{p['compid']}: {p['lost']} lost of "
                      f"{p['received'] + p['lost']}" for p in r.link.peers)
     lines.append(f"Link: {loss or 'no frames'}; {r.link.bad_frames} bad frames")
+    if r.link.foreign_frames:
+        lines.append(f"Other systems: {r.link.foreign_frames} frames not from the vehicle "
+                     f"(system {r.link.vehicle_sysid}), never used: " + ", ".join(
+                         f"system {s}: {n}" for s, n in r.link.foreign_by_system.items()))
     cmds = ", ".join(f"{c['name']} {c['result'] or 'no ack'}" + (
         "" if c["latency_wall_ms"] is None else f" in {c['latency_wall_ms']:.1f} ms")
         for c in r.link.commands)

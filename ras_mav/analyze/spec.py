@@ -110,12 +110,25 @@ def mission_of(log: FlightLog) -> Mission:
         raise LogFormatError(f"{log.path}: attached mission: {exc}") from None
 
 
+def vehicle_sysid(log: FlightLog) -> int | None:
+    """The vehicle's system id as the flight locked it (`lock`, else `vehicle` metadata)."""
+    for name, key in (("lock", "vehicle_sysid"), ("vehicle", "sysid")):
+        text = log.metadata.get(name, {}).get(key, "")
+        if text.isdigit():
+            return int(text)
+    return None
+
+
 def track_of(log: FlightLog) -> Track:
     """The flown track: /vehicle/state, or LOCAL_POSITION_NED if the log has no states."""
     st = log.states
     if len(st.t_s):
         return Track(st.t_s, st.t_mono_ns, st.pos_ned_m, st.vel_ned_mps, st.mode, st.armed)
     rows = log.topic(schemas.decoded_topic("rx", "LOCAL_POSITION_NED"))
+    me = vehicle_sysid(log)
+    if me is not None:  # the vehicle's positions only, never another system's
+        sysid_of = {f.index: f.sysid for f in log.frames if f.direction == "rx"}
+        rows = [r for r in rows if sysid_of.get(int(r.get("index", -1)), me) == me]
     if not rows:
         raise LogFormatError(f"{log.path}: no vehicle states or LOCAL_POSITION_NED recovered")
     return Track(np.array([r["time_boot_ms"] / 1000.0 for r in rows]),
