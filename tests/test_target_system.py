@@ -1,0 +1,145 @@
+"""The right vehicle: a second autopilot (system 42, a small pymavlink process) on the link.
+
+Real UDP on 127.0.0.1: system 42 heartbeats to the ground's port before the vehicle (the
+SITL, system 1) starts. `fly --connect` refuses in one line naming both (exit 2); with
+`--target-system 1` the flight completes while system 42 keeps sending another mode,
+armed, a position 100 m away, STATUSTEXT and a DENIED COMMAND_ACK to every arm, and none
+of it reaches the ground's view; every one of its frames is counted in the log.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from ras_mav.record import open_flight
+from ras_mav.sitl_process import free_udp_port
+from tests.conftest import ROOT, run_cli
+from tests.test_fly import _mission, run_fly
+
+FOREIGN_TEXT = "system 42 says hello"
+
+# System 42: an armed PX4 quadrotor in POSCTL at N 100 E 100, 40 Hz, to udpout:127.0.0.1:PORT.
+_FOREIGN = textwrap.dedent("""
+    import sys, time
+    from pymavlink import mavutil
+    from pymavlink.dialects.v20 import common as m
+    port, sysid = int(sys.argv[1]), int(sys.argv[2])
+    c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
+                                   source_component=1, dialect="common")
+    mav = m.MAVLink(c, sysid, 1)
+    posctl = 3 << 16
+    flags = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m.MAV_MODE_FLAG_SAFETY_ARMED
+    t0 = time.monotonic()
+    k = 0
+    while True:
+        t_ms = int((time.monotonic() - t0) * 1000) + 500_000
+        mav.heartbeat_send(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, flags, posctl,
+                           m.MAV_STATE_ACTIVE)
+        mav.local_position_ned_send(t_ms, 100.0, 100.0, -50.0, 3.0, 3.0, 0.0)
+        mav.extended_sys_state_send(0, m.MAV_LANDED_STATE_IN_AIR)
+        mav.command_ack_send(m.MAV_CMD_COMPONENT_ARM_DISARM, m.MAV_RESULT_DENIED, 0, 0, 245, 191)
+        if k % 10 == 0:
+            mav.statustext_send(m.MAV_SEVERITY_CRITICAL, b"%s" % sys.argv[3].encode())
+        if k == 0:
+            print("foreign: sending", flush=True)
+        k += 1
+        time.sleep(0.025)
+""")
+
+
+def _start(argv: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            cwd=ROOT, start_new_session=True)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pass
+    proc.wait(10)
+
+
+@pytest.fixture()
+def two_vehicles():
+    """(port, mission): system 42 sending to the ground's port, then the SITL (system 1)."""
+    port = free_udp_port()
+    foreign = _start([sys.executable, "-c", _FOREIGN, str(port), "42", FOREIGN_TEXT])
+    sim = None
+    try:
+        assert foreign.stdout.readline().startswith("foreign: sending")
+        sim = _start([sys.executable, "-m", "sim", "--speed", "10", "--listen", "0",
+                      "--target", f"127.0.0.1:{port}", "--start", "0.5,0.5,0"])
+        assert sim.stdout.readline().startswith("sitl: ready")
+        yield port
+    finally:
+        if sim is not None:
+            _stop(sim)
+        _stop(foreign)
+
+
+def test_two_autopilots_refused_then_target_system_flies(tmp_path, two_vehicles):
+    port = two_vehicles
+    mission = _mission(tmp_path, """
+        [frame]
+        m_per_unit = 1.0
+        origin_ned_m = [0.0, 0.0]
+        alt_m = 2.0
+    """, "framed.toml")
+    url = f"udpin:127.0.0.1:{port}"
+
+    refused = tmp_path / "refused.mcap"
+    r = run_fly(str(mission), "--connect", url, "--speed", "10", "--log", str(refused))
+    assert r.returncode == 2, r.stdout + r.stderr
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in r.stderr
+    assert "systems 1, 42" in err[0] and "--target-system" in err[0], err
+    sent = {f.name for f in open_flight(refused).frames if f.direction == "tx"}
+    assert sent <= {"HEARTBEAT"}, sent  # nothing was commanded to anybody
+
+    missing = tmp_path / "missing.mcap"
+    r = run_fly(str(mission), "--connect", url, "--speed", "10", "--timeout", "1",
+                "--target-system", "7", "--log", str(missing))
+    assert r.returncode == 2 and "no heartbeat from target system 7" in r.stderr
+    assert "heard systems 1, 42" in r.stderr
+
+    log_path = tmp_path / "t.mcap"
+    r = run_fly(str(mission), "--connect", url, "--speed", "10", "--target-system", "1",
+                "--json", "--log", str(log_path))
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads(r.stdout[r.stdout.index("{"):])
+    assert out["ok"] and out["foreign_frames"]["42"] > 100
+
+    log = open_flight(log_path)
+    from42 = [f for f in log.frames if f.direction == "rx" and f.sysid == 42 and f.crc_ok]
+    assert {f.name for f in from42} >= {"HEARTBEAT", "LOCAL_POSITION_NED", "STATUSTEXT",
+                                        "COMMAND_ACK"}
+    lock = log.metadata["lock"]
+    assert lock["vehicle_sysid"] == "1" and lock["target_system"] == "1"
+    assert lock["candidates"] == "1,42"
+    # the flight counts until it ends, the log holds every frame until the link closes
+    assert 100 < int(lock["foreign_frames"]) <= out["foreign_frames"]["42"] <= len(from42)
+    assert lock["foreign_by_system"] == f"42:{lock['foreign_frames']}"
+    # the ground's view: positions, modes, arming, STATUSTEXT, ACKs are system 1's alone
+    st = log.states
+    assert len(st.t_s) > 100 and float(np.abs(st.pos_ned_m[:, :2]).max()) < 10.0
+    assert "POSCTL" not in set(st.mode)
+    vehicle_text = [str(m.get("message")) for m in log.logs if m.get("name") == "vehicle"]
+    assert not any(FOREIGN_TEXT in t for t in vehicle_text)
+    assert any("ignoring system 42" in str(m.get("message")) for m in log.logs)
+    assert log.checks[-1]["ok"]
+
+    a = run_cli("analyze", str(log_path), "--json", cwd=ROOT)
+    assert a.returncode == 0, a.stderr
+    link = json.loads(a.stdout)["link"]
+    assert link["vehicle_sysid"] == 1 and link["foreign_by_system"] == {"42": len(from42)}
+    events = json.loads(a.stdout)["timeline"]
+    assert not any(e["kind"] == "mode" and e["text"] == "POSCTL" for e in events)
