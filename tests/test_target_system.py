@@ -143,3 +143,23 @@ def test_two_autopilots_refused_then_target_system_flies(tmp_path, two_vehicles)
     assert link["vehicle_sysid"] == 1 and link["foreign_by_system"] == {"42": len(from42)}
     events = json.loads(a.stdout)["timeline"]
     assert not any(e["kind"] == "mode" and e["text"] == "POSCTL" for e in events)
+    _replay_locks_too(url, log_path, tmp_path)
+
+
+def _replay_locks_too(url: str, log_path, tmp_path) -> None:
+    """`replay --to` locks as fly does, and refuses a vehicle its frames do not address."""
+    r = run_cli("replay", str(log_path), "--to", url, "--log", str(tmp_path / "r0.mcap"),
+                cwd=ROOT, timeout=60)
+    assert r.returncode == 2 and "systems 1, 42" in r.stderr, r.stdout + r.stderr
+    r = run_cli("replay", str(log_path), "--to", url, "--target-system", "42", "--log",
+                str(tmp_path / "r42.mcap"), cwd=ROOT, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "the vehicle is system 42" in r.stderr and "addresses system 1" in r.stderr
+    new = tmp_path / "r1.mcap"
+    r = run_cli("replay", str(log_path), "--to", url, "--target-system", "1", "--speed", "2",
+                "--log", str(new), "--json", cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    again = open_flight(new)
+    assert again.metadata["lock"]["vehicle_sysid"] == "1"
+    assert int(again.metadata["lock"]["foreign_frames"]) > 50
+    assert float(np.abs(again.states.pos_ned_m[:, :2]).max()) < 10.0

@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from ras_mav.analyze.session import RecordedSession
-from ras_mav.analyze.spec import Track, interp_track, mission_of, timing_of, track_of
+from ras_mav.analyze.spec import Track, interp_track, mission_of, timing_of, track_of, vehicle_sysid
 from ras_mav.clock import WALL, Clock
-from ras_mav.errors import LogFormatError, UsageError
+from ras_mav.errors import LinkError, LogFormatError, UsageError
 from ras_mav.record import FlightLog, Recorder, schemas
 from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
 
@@ -64,8 +64,13 @@ class Deviation:
 
 
 def replay(src: FlightLog, url: str, out: Path, speed: float = 1.0,
-           meta: dict[str, str] | None = None, clock: Clock = WALL) -> ReplayResult:
-    """Re-send src's tx frames to `url` with their timing / speed; record to `out`."""
+           meta: dict[str, str] | None = None, clock: Clock = WALL,
+           target_system: int | None = None, rate: float | None = None) -> ReplayResult:
+    """Re-send src's tx frames to `url` with their timing / speed; record to `out`.
+
+    The endpoint's vehicle is locked as `fly` locks it (`target_system` picks one among
+    several); it must be the system the recorded frames address, since they go out as they
+    are (LinkError otherwise, before anything but heartbeats is sent)."""
     if not (math.isfinite(speed) and speed > 0):
         raise UsageError("--speed", "a positive number", speed)
     tx = [f for f in src.frames if f.direction == "tx"]
@@ -78,15 +83,15 @@ def replay(src: FlightLog, url: str, out: Path, speed: float = 1.0,
         for name, blob in src.attachments.items():
             rec.attach(name, blob)
         for name, data in src.metadata.items():
-            if name not in ("clock", "run", "replay"):
+            if name not in ("clock", "run", "replay", "lock", "vehicle"):
                 rec.metadata(name, data)
         rec.metadata("run", {"tool": "ras-mav replay", "endpoint": url,
                              "source": src.path.name, "speed": f"{speed:g}"})
         rec.metadata("replay", {"source": str(src.path), "speed": f"{speed:g}",
                                 **(meta or {})})
-        session = RecordedSession(url, rec, clock)
+        session = RecordedSession(url, rec, clock, target_system, rate)
         try:
-            session.wait_heartbeat()
+            _check_vehicle(src, session.wait_heartbeat().sysid, url)
             start = clock.monotonic_ns()
             p = 0
             n_sp = 0
@@ -112,6 +117,13 @@ def replay(src: FlightLog, url: str, out: Path, speed: float = 1.0,
             session.close()
         wall = (clock.monotonic_ns() - start) / 1e9
     return ReplayResult(out, len(tx), n_sp, wall)
+
+
+def _check_vehicle(src: FlightLog, sysid: int, url: str) -> None:
+    recorded = vehicle_sysid(src)
+    if recorded is not None and recorded != sysid:
+        raise LinkError(f"{url}: the vehicle is system {sysid}, but {src.path.name} addresses "
+                        f"system {recorded} (its frames are re-sent as recorded)")
 
 
 def _log_setpoint(rec: Recorder, src: FlightLog, k: int, t_mono_ns: int, tx_index: int) -> None:
@@ -142,7 +154,7 @@ def replay_sitl(src: FlightLog, out: Path, speed: float = 1.0) -> ReplayResult:
     port = free_udp_port()
     with SitlProcess(opts, port):
         return replay(src, f"udpin:127.0.0.1:{port}", out, speed,
-                      {"sitl": json.dumps(opts.__dict__)})
+                      {"sitl": json.dumps(opts.__dict__)}, rate=opts.speed)
 
 
 def deviation(a: FlightLog, b: FlightLog, tolerance_m: float = REPLAY_TOL_M) -> Deviation:

@@ -22,7 +22,7 @@ from ras_mav.errors import LinkError
 from ras_mav.flight.topics import FlightTopics
 from ras_mav.link.action import Action
 from ras_mav.link.offboard import Offboard
-from ras_mav.link.telemetry import Telemetry
+from ras_mav.link.telemetry import Identity, Telemetry, VehicleClock
 from ras_mav.link.transport import MavFrame, open_link
 from ras_mav.mission import Mission
 from ras_mav.plan import Plan
@@ -33,20 +33,27 @@ from ras_mav.verify import simulate
 
 
 class RecordedSession:
-    """A Link whose every frame goes to a Recorder, with the facades over it."""
+    """A Link whose every frame goes to a Recorder, with the facades over it;
+    `target_system` picks the vehicle among several (link/lock.py), `rate` is the vehicle
+    clock's speed factor if known."""
 
-    def __init__(self, url: str, recorder: Recorder, clock: Clock = WALL) -> None:
+    def __init__(self, url: str, recorder: Recorder, clock: Clock = WALL,
+                 target_system: int | None = None, rate: float | None = None) -> None:
         self.rec, self.clock = recorder, clock
-        self.topics = FlightTopics(recorder, clock)
+        self.topics = topics = FlightTopics(recorder, clock)
         self.link = open_link(url, tap=recorder.frame, clock=clock)
-        self.telemetry = Telemetry(self.link, on_state=self.topics.state,
-                                   on_statustext=self.topics.statustext)
+        self.telemetry = Telemetry(self.link, VehicleClock(rate, clock), on_state=topics.state,
+                                   on_statustext=topics.statustext, target_system=target_system,
+                                   on_foreign=lambda f: topics.foreign(f.sysid, f.compid, f.name))
         self.action = Action(self.link, self.telemetry)
         self.offboard = Offboard(self.link, self.telemetry, self.action,
                                  on_sent=self.topics.setpoint)
 
-    def wait_heartbeat(self, timeout_s: float = 10.0) -> None:
-        self.telemetry.wait_heartbeat(timeout_s)
+    def wait_heartbeat(self, timeout_s: float = 10.0) -> Identity:
+        """Lock onto the vehicle (LinkError: none, or several and none chosen)."""
+        ident = self.telemetry.wait_heartbeat(timeout_s)
+        self.topics.vehicle(ident.sysid, ident.compid, ident.persona, ident.vehicle_type)
+        return ident
 
     def phase(self, name: str, detail: str = "") -> None:
         self.topics.phase(name, detail)
@@ -59,6 +66,7 @@ class RecordedSession:
         self.offboard.stop()
         self.telemetry.close()
         self.link.close()
+        self.topics.lock(self.telemetry.lock.summary())
 
 
 def fly_stream(session: RecordedSession, stream: SetpointStream, speed: float,

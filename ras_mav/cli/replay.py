@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ras_mav.analyze import replay
-from ras_mav.cli._common import number, print_json
+from ras_mav.cli._common import add_target_system, number, print_json
 from ras_mav.errors import UsageError
 from ras_mav.fileio import check_output
 from ras_mav.link.transport import open_link
@@ -41,6 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    metavar="M",
                    help=f"--check tolerance, m (default {replay.REPLAY_TOL_M:g})")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_target_system(p, "with --to, replay to")
     p.set_defaults(run=run)
 
 
@@ -52,8 +53,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--log", "a new file, not the log being replayed", str(out))
     if args.to:
         open_link(args.to).close()  # a bad URL fails here, in one line, before any sending
-        result = replay.replay(src, args.to, out, 1.0 if args.speed is None else args.speed)
+        result = replay.replay(src, args.to, out, 1.0 if args.speed is None else args.speed,
+                               target_system=args.target_system)
     else:
+        if args.target_system is not None:
+            raise UsageError("--target-system", "--to URL (the built-in SITL is system 1)",
+                             "--sitl")
         speed = args.speed
         if speed is None:
             speed = min(1.0, replay.SITL_SPEED_MAX / replay.sitl_options_of(src).speed)
