@@ -4,7 +4,10 @@
 
 The vehicle is told to send to :V (e.g. `ras-mav sitl --target 127.0.0.1:V`); the relay
 forwards what it gets to the ground address G from its ground-side socket, and what the
-ground sends back (to that socket) to the last vehicle address it heard from. Each
+ground sends back (to that socket) to the vehicle it locked onto: the address of the first
+autopilot HEARTBEAT (of `target_system`, if given), followed when that system heartbeats
+from a new address. Datagrams from any other address still go down to the ground (which
+makes its own lock) and are counted as `foreign`; the ground's never reach them. Each
 direction has its own seeded faults: random loss, bursts of loss (a two-state Gilbert-Elliott
 channel in time: bursts start at a mean rate and last an exponentially distributed time),
 duplication, reordering, delay with jitter, and full outages of given length.
@@ -25,6 +28,8 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from ras_mav.errors import UsageError
+from ras_mav.link import _protocol as protocol
+from ras_mav.link.lock import is_autopilot
 
 UP = "ground_to_vehicle"
 DOWN = "vehicle_to_ground"
@@ -66,6 +71,7 @@ class Counters:
     duplicated: int = 0
     reordered: int = 0
     dropped_no_peer: int = 0  # ground sent before the vehicle was heard from
+    foreign: int = 0  # from an address that is not the locked vehicle's (after the lock)
 
 
 @dataclass
@@ -131,8 +137,11 @@ class Relay:
     """Start with `start()`; `vehicle_port` is where the vehicle must send."""
 
     def __init__(self, ground: tuple[str, int], up: Faults = Faults(), down: Faults = Faults(),
-                 seed: int = 0, vehicle_port: int = 0, host: str = "127.0.0.1") -> None:
+                 seed: int = 0, vehicle_port: int = 0, host: str = "127.0.0.1",
+                 target_system: int | None = None) -> None:
         self.ground = ground
+        self.target_system = target_system
+        self.vehicle_sysid: int | None = None  # the system the relay locked onto
         self.stats = RelayStats()
         self._up = _Channel(up, seed * 2 + 1, self.stats.up)
         self._down = _Channel(down, seed * 2 + 2, self.stats.down)
@@ -181,7 +190,8 @@ class Relay:
 
     def stats_json(self) -> str:
         return json.dumps({"relay": self.stats.to_dict(), "ground": list(self.ground),
-                           "vehicle_port": self.vehicle_port})
+                           "vehicle_port": self.vehicle_port,
+                           "vehicle_sysid": self.vehicle_sysid})
 
     def _run(self) -> None:
         socks = [self._vs, self._gs]
@@ -205,7 +215,7 @@ class Relay:
                     continue
                 t_rel = time.monotonic() - self._t0
                 if sock is self._vs:
-                    self._vehicle = addr
+                    self._lock(data, addr)
                     self._push(self._down.decide(data, t_rel), self._gs, self.ground,
                                self.stats.down)
                 elif self._vehicle is None:
@@ -215,12 +225,38 @@ class Relay:
                     self._push(self._up.decide(data, t_rel), self._vs, self._vehicle,
                                self.stats.up)
 
+    def _lock(self, data: bytes, addr: tuple[str, int]) -> None:
+        """Lock onto (or follow) the vehicle from this datagram's autopilot heartbeats;
+        count it as foreign if it comes from another address once locked."""
+        if addr == self._vehicle:
+            return
+        for sysid in _autopilot_heartbeats(data):
+            if self.vehicle_sysid is None and self.target_system in (None, sysid):
+                self.vehicle_sysid = sysid
+            if sysid == self.vehicle_sysid:
+                self._vehicle = addr
+                return
+        if self._vehicle is not None:
+            self.stats.down.foreign += 1
+
     def _push(self, sends, sock, addr, counters: Counters) -> None:
         now = time.monotonic()
         for delay, data in sends:
             self._n += 1
             counters.forwarded += 1
             heapq.heappush(self._queue, (now + delay, self._n, sock, data, addr))
+
+
+def _autopilot_heartbeats(data: bytes) -> list[int]:
+    """System ids of the autopilot HEARTBEATs in one datagram (CRC-checked)."""
+    parser = protocol.MAVLINK.MAVLink(None)
+    parser.robust_parsing = True
+    try:
+        msgs = parser.parse_buffer(data) or []
+    except Exception:  # noqa: BLE001 - bytes that do not parse carry no heartbeat
+        return []
+    return [m.get_srcSystem() for m in msgs
+            if m.get_type() == "HEARTBEAT" and is_autopilot(m)]
 
 
 def parse_outage(text: str) -> tuple[float, float]:

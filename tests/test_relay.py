@@ -105,3 +105,48 @@ def test_cli_relay_bad_arguments_exit_2(args):
                        capture_output=True, text=True, timeout=20)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def _heartbeat(sysid: int, gcs: bool = False) -> bytes:
+    from pymavlink.dialects.v20 import common as m
+
+    mav = m.MAVLink(None, sysid, 1)
+    kind = (m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID) if gcs else \
+        (m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4)
+    return bytes(m.MAVLink_heartbeat_message(*kind, 0, 0, m.MAV_STATE_ACTIVE, 3).pack(mav))
+
+
+@pytest.mark.parametrize("target, locked", [(None, 42), (1, 1)])
+def test_relay_locks_onto_one_vehicle(target, locked):
+    """Two autopilots (42 heartbeats first, then 1) and a GCS send to the vehicle port: the
+    ground's datagrams reach only the locked one (the first, or --target-system's), even
+    after the other sends again; the other's datagrams still go down, counted as foreign."""
+    import socket
+
+    ground = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ground.bind(("127.0.0.1", 0))
+    ground.settimeout(2.0)
+    peers = {s: socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for s in (42, 1, 255)}
+    for sock in peers.values():
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(0.3)
+    with Relay(ground.getsockname(), target_system=target) as relay:
+        to_vehicle = ("127.0.0.1", relay.vehicle_port)
+        for sysid in (255, 42, 1, 42):
+            peers[sysid].sendto(_heartbeat(sysid, gcs=sysid == 255), to_vehicle)
+            ground.recvfrom(65535)  # forwarded down, whoever sent it
+        assert relay.vehicle_sysid == locked
+        ground.sendto(b"for the vehicle", relay._gs.getsockname())  # the ground's reply
+        got = {}
+        for sysid, sock in peers.items():
+            try:
+                got[sysid] = sock.recvfrom(65535)[0]
+            except TimeoutError:
+                pass
+        assert got == {locked: b"for the vehicle"}, got
+        assert relay.stats.down.foreign == 1  # the other autopilot's one datagram after it
+        assert json.loads(relay.stats_json())["vehicle_sysid"] == locked
+    ground.close()
+    for sock in peers.values():
+        sock.close()
+

@@ -7,7 +7,7 @@ import signal
 import sys
 import time
 
-from ras_mav.cli._common import SEED, number
+from ras_mav.cli._common import SEED, add_target_system, number
 from ras_mav.errors import UsageError
 from ras_mav.fileio import check_output, write_json_atomic
 from ras_mav.relay import Relay, parse_faults
@@ -34,6 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="stop after this many seconds")
     p.add_argument("--stats-json", metavar="FILE",
                    help="write the counters here every second and at exit")
+    add_target_system(p, "send the ground's datagrams to")
     p.set_defaults(run=run)
 
 
@@ -52,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.vehicle_port < 65536:
         raise UsageError("--vehicle-port", "a port number", args.vehicle_port)
     try:
-        relay = Relay(ground, up, down, seed=args.seed, vehicle_port=args.vehicle_port)
+        relay = Relay(ground, up, down, seed=args.seed, vehicle_port=args.vehicle_port,
+                      target_system=args.target_system)
     except OSError as exc:
         raise UsageError("--vehicle-port", "a free port", f"{args.vehicle_port}: {exc}") from None
     stopping = []
