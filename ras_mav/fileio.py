@@ -242,11 +242,12 @@ def write_json_atomic(path: str | Path, data: Any, option: str = "output") -> Pa
     return write_atomic(path, json.dumps(data, indent=1, allow_nan=False) + "\n", option)
 
 
-def new_temp(path: Path, option: str = "output") -> Path:
-    """An empty temporary file in `path`'s folder (created), with the umask's mode."""
+def new_temp(path: Path, option: str = "output", tag: str = "") -> Path:
+    """An empty temporary file `.NAME.TAGxxxxxxxx.part` in `path`'s folder (created), with
+    the umask's mode."""
     check_output(path, option)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.{tag}", suffix=".part", dir=path.parent)
     os.close(fd)
     mask = os.umask(0)
     os.umask(mask)

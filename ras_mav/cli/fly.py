@@ -7,13 +7,19 @@ endpoint and refuses to without an explicit [frame] in the mission.
 The log is recorded into a temporary file beside `--log` and renamed over it when the
 vehicle first answers: a bad URL or a silent endpoint never touches a previous log (a
 silent endpoint's record is kept only where no log was before), while a ground killed
-mid-flight still leaves its truncated log at the `--log` path.
+mid-flight still leaves its truncated log at the `--log` path. The temporary name is
+`.NAME.ras-mav-PID.XXXXXXXX.part`; a ground killed before its vehicle answered leaves one,
+which a later `fly` to the same log removes once it is older than STALE_TEMP_S and its
+process is gone.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
+import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,6 +43,8 @@ if TYPE_CHECKING:
     from ras_mav.live import LiveView
 
 DEFAULT_MISSION = "missions/paper.toml"
+STALE_TEMP_S = 60.0  # a temporary log older than this whose fly process is gone is removed
+_TEMP_TAG = "ras-mav-"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -165,7 +173,7 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
                 sys.stderr.write("\n")
             print(line, flush=True)
 
-    tmp = fileio.new_temp(log, "--log")
+    tmp = _log_temp(log)
     existed = log.exists()
     rec = Recorder(tmp)
     live = _live_view(args.foxglove, rec)
@@ -216,6 +224,32 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
     else:
         when = f"{rec.last_complete_t_s:.2f} s after the log started (wall clock)"
     return result, f"{rec.failure}; last complete data at t = {when}"
+
+
+def _log_temp(log: Path) -> Path:
+    """The log's new temporary file, after removing this log name's stale ones (left by a
+    fly killed before its vehicle answered: older than STALE_TEMP_S, its process gone)."""
+    head = f".{log.name}.{_TEMP_TAG}"
+    for old in log.parent.glob(f"{glob.escape(head)}*.part"):
+        pid = old.name[len(head):].split(".", 1)[0]
+        try:
+            if not pid.isdigit() or _alive(int(pid)) or \
+                    time.time() - old.stat().st_mtime < STALE_TEMP_S:
+                continue
+            old.unlink()
+        except OSError:
+            continue  # gone already, or not ours to remove
+    return fileio.new_temp(log, "--log", tag=f"{_TEMP_TAG}{os.getpid()}.")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
 
 
 def _live_view(port: int | None, rec: Recorder) -> LiveView | None:
