@@ -163,3 +163,48 @@ def _replay_locks_too(url: str, log_path, tmp_path) -> None:
     assert again.metadata["lock"]["vehicle_sysid"] == "1"
     assert int(again.metadata["lock"]["foreign_frames"]) > 50
     assert float(np.abs(again.states.pos_ned_m[:, :2]).max()) < 10.0
+
+
+def _frame(sysid: int, name: str = "HEARTBEAT", gcs: bool = False, t_ns: int = 0):
+    from pymavlink.dialects.v20 import common as m
+
+    from ras_mav.link.transport import MavFrame
+
+    if name == "HEARTBEAT":
+        kind = (m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID) if gcs else \
+            (m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4)
+        msg = m.MAVLink_heartbeat_message(*kind, 0, 0, m.MAV_STATE_ACTIVE, 3)
+    else:
+        msg = m.MAVLink_local_position_ned_message(0, 100.0, 0, 0, 0, 0, 0)
+    raw = bytes(msg.pack(m.MAVLink(None, sysid, 1)))
+    return MavFrame(t_ns, "rx", raw, sysid, 1, 0, msg.get_msgId(), name, False, True, 0, msg)
+
+
+def test_the_lock_decision():
+    """Candidates are autopilots only; several refuse naming each; a target picks one;
+    every frame of another system is counted, before the lock and after."""
+    from ras_mav.errors import LinkError
+    from ras_mav.link.lock import VehicleLock, VehiclesError
+
+    lock = VehicleLock()
+    assert not lock.observe(_frame(255, gcs=True)) and not lock.ready
+    lock.observe(_frame(42, t_ns=5))
+    lock.observe(_frame(1, t_ns=9))
+    assert lock.ready and lock.first_candidate_mono_ns == 5
+    with pytest.raises(VehiclesError, match=r"systems 1, 42\); choose one with --target"):
+        lock.decide("udpin:x:1")
+
+    lock = VehicleLock(target_system=1)
+    assert not lock.observe(_frame(42)) and not lock.ready
+    with pytest.raises(LinkError, match="no heartbeat from target system 1 .heard systems 42"):
+        lock.decide("u")
+    assert lock.observe(_frame(1)) and lock.ready and lock.decide("u").sysid == 1
+    assert not lock.observe(_frame(42, "LOCAL_POSITION_NED"))
+    assert lock.observe(_frame(1, "LOCAL_POSITION_NED"))
+    assert lock.foreign() == {42: 2}
+    s = lock.summary()
+    assert s["vehicle_sysid"] == "1" and s["foreign_frames"] == "2" and s["candidates"] == "1,42"
+
+    lock = VehicleLock()
+    lock.observe(_frame(7))
+    assert lock.decide("u").sysid == 7  # the only autopilot

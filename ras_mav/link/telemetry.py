@@ -178,7 +178,7 @@ class Telemetry:
                 self._cond.notify_all()  # a wait on the lock re-checks
             return
         if not vehicle:
-            self._foreign(frame, ident)
+            self._foreign(frame)
             return
         msg, name = frame.msg, frame.name
         latest = self._latest
@@ -214,14 +214,13 @@ class Telemetry:
         with self._cond:
             self._cond.notify_all()
 
-
     def _heartbeat(self, msg: Any) -> None:
         latest = self._latest
         latest.armed = bool(msg.base_mode & protocol.MAV_MODE_FLAG_SAFETY_ARMED)
         latest.custom_mode = msg.custom_mode
         latest.mode = self.modes.name_of(msg.custom_mode)
 
-    def _foreign(self, frame: MavFrame, ident: Identity) -> None:
+    def _foreign(self, frame: MavFrame) -> None:
         """A frame of another system: ignored (the lock counts it); the first of each such
         system after the lock is reported."""
         if frame.crc_ok and frame.sysid not in self._told and self._on_foreign is not None:
