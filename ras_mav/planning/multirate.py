@@ -31,24 +31,32 @@ import numpy as np
 from ras_mav.model import DoubleIntegrator, Problem
 from ras_mav.plan import Plan
 from ras_mav.planning import contingency
-from ras_mav.planning.base import PlanResult, PlanStatus, StopCondition, start_problem
+from ras_mav.planning.base import (
+    PlannerParams,
+    PlannerSpec,
+    PlanResult,
+    PlanStatus,
+    StopCondition,
+    margin_ladder,
+    margin_note,
+    start_problem,
+)
 from ras_mav.planning.feasibility import classify
 from ras_mav.planning.milp import (
     axis_lower_bound,
     chord_gap,
     expand_inputs,
     finish_plan,
+    plan_valid,
     solve_horizon,
 )
-from ras_mav.planning.registry import PlannerSpec, register
 
 NAME = "multirate"
-_MARGIN_LADDER = (1.0, 0.5, 0.25, 0.1, 0.0)  # fractions of the preferred margin
 _CONTINGENCY_SPEEDS = (1.0, 0.7, 0.5, 0.35, 0.25)  # fractions of v_max tried in turn
 
 
 @dataclass(frozen=True)
-class MultirateParams:
+class MultirateParams(PlannerParams):
     """Defaults suit the paper's field (tau = 0.1 s, 5×5 field)."""
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
@@ -86,10 +94,10 @@ def solve(
         stats["planning_time_s"] = time.perf_counter() - t0
         return PlanResult(PlanStatus.INFEASIBLE, None, None, stats, feas.reason)
     preferred = problem.margin if params.margin is None else params.margin
-    best: tuple[Plan, float, float, tuple | None] | None = None  # plan, margin, speed, fractions
+    best: _Found | None = None
     if params.contingency:  # the stop rows first: clear stops by construction, full speed
         best = _over_margins(problem, params, 1.0, feas.escape, stop, preferred, True)
-    if best is None or (params.contingency and best[3][1] < 1.0):
+    if best is None or (params.contingency and _after_start(best) < 1.0):
         # no contingency, or the stop rows found nothing complete (a moving start that
         # cannot be given clear stops at once): the cruise-speed ladder, best fraction kept
         speeds = _CONTINGENCY_SPEEDS if params.contingency else (1.0,)
@@ -97,9 +105,9 @@ def solve(
             cand = _over_margins(problem, params, fraction_v, feas.escape, stop, preferred,
                                  False)
             if cand is not None and (best is None or not params.contingency
-                                     or cand[3][1] > best[3][1]):
+                                     or _after_start(cand) > _after_start(best)):
                 best = cand
-            if best is not None and (not params.contingency or best[3][1] >= 1.0):
+            if best is not None and (not params.contingency or _after_start(best) >= 1.0):
                 break
     elapsed = time.perf_counter() - t0
     stats["planning_time_s"] = elapsed
@@ -113,24 +121,32 @@ def solve(
                  cruise_speed=fraction_v * problem.dynamics.v_max, n_steps=plan.n_steps)
     plan.stats = {**plan.stats, **stats}
     plan.params = asdict(params)
-    notes = [f"margin {m:g}" + ("" if m == preferred else f" (preferred {preferred:g} "
-                                                          "does not work)")]
-    if params.contingency:
+    notes = [margin_note(m, preferred)]
+    if fracs is not None:
         notes.append(f"{contingency.note(fracs)} at cruise "
                      f"{fraction_v * problem.dynamics.v_max:g}")
     return PlanResult(PlanStatus.EXACT_SOLUTION, plan, None, plan.stats,
                       "reached and holding; " + ", ".join(notes))
 
 
+_Found = tuple[Plan, float, float, "tuple[float, float, bool] | None"]  # plan, margin, speed,
+#                                                             contingency fractions
+
+
+def _after_start(found: _Found) -> float:
+    """The fraction of clear failsafe stops after the start (1.0 without contingency)."""
+    return found[3][1] if found[3] is not None else 1.0
+
+
 def _over_margins(
     problem: Problem, params: MultirateParams, fraction_v: float, escape: np.ndarray | None,
     stop: StopCondition, preferred: float, stop_rows: bool,
-) -> tuple[Plan, float, float, tuple | None] | None:
+) -> _Found | None:
     """(plan, margin, speed, contingency fractions) at the largest margin that works."""
-    for m in sorted({preferred * s for s in _MARGIN_LADDER}, reverse=True):
+    for m, pm in margin_ladder(problem, preferred):
         if stop.expired(0):
             break
-        plan = _plan(problem.with_margin(m), params, fraction_v, escape, stop, stop_rows)
+        plan = plan_at_margin(pm, params, fraction_v, escape, stop, stop_rows)
         if plan is not None:
             fracs = (contingency.rest_fraction(problem, plan, params.coast_s)
                      if params.contingency else None)
@@ -138,11 +154,12 @@ def _over_margins(
     return None
 
 
-def _plan(
+def plan_at_margin(
     problem: Problem, params: MultirateParams, fraction_v: float, escape: np.ndarray | None,
     stop: StopCondition, stop_rows: bool = False,
 ) -> Plan | None:
-    """A verified-by-self plan at cruise fraction_v, or None; stop_rows: every sample after
+    """A self-checked plan at the problem's own margin and cruise fraction_v, or None (the
+    step route-lp falls back to when its LPs fail); stop_rows: every sample after
     the start (of the direct search, or of the tail after an escape) keeps a clear
     failsafe stop by construction (`milp.add_stop_rows`)."""
     dyn = problem.dynamics
@@ -164,7 +181,7 @@ def _plan(
     if inputs is None:
         return None
     plan = finish_plan(problem, inputs, NAME, {}, {})
-    return plan if _self_check(problem, plan) else None
+    return plan if plan_valid(problem, plan) else None
 
 
 def _direct(
@@ -185,7 +202,7 @@ def _direct(
         durations = np.array([tau] * head + [c * tau] * n_c)
         out = solve_horizon(problem, head + n_c, step_s=durations,
                             time_limit_s=params.milp_time_limit_s, stop_coast_s=coast)
-        if out.status == "feasible":
+        if out.status == "feasible" and out.inputs is not None:
             found = np.vstack([expand_inputs(out.inputs[:-1], durations, tau), out.inputs[-1:]])
             break
         n_c += 1
@@ -205,7 +222,7 @@ def _compress(problem: Problem, inputs: np.ndarray, lb: int, params: MultiratePa
         mask = _sides_mask(problem, dyn.rollout(problem.x0, best), hi, mid, params.window)
         out = solve_horizon(problem, mid, allowed=mask, time_limit_s=params.compress_time_limit_s,
                             stop_coast_s=coast)
-        if out.status == "feasible":
+        if out.status == "feasible" and out.inputs is not None:
             best, hi = out.inputs, mid
         else:
             lo = mid
@@ -232,21 +249,7 @@ def _sides_mask(problem: Problem, states: np.ndarray, n_old: int, n_new: int, wi
     return new
 
 
-def _self_check(problem: Problem, plan: Plan) -> bool:
-    """The planner's own check (the verifier is the independent one)."""
-    if not all(problem.state_valid(x) for x in plan.states):
-        return False
-    steps = zip(plan.states[:-1], plan.inputs, strict=True)
-    if not all(problem.step_valid(x, u) for x, u in steps):
-        return False
-    tail = plan.states[plan.reach_index:]
-    return bool(all(problem.in_target(x) for x in tail)
-                and np.max(np.abs(plan.states[-1, [1, 3]])) <= 1e-6)
-
-
-register(
-    PlannerSpec(
-        NAME, solve, MultirateParams,
-        "coarse-to-fine MILP with LP time compression; infeasibility reasons, margin fallback",
-    )
+SPEC = PlannerSpec(
+    NAME, solve, MultirateParams,
+    "coarse-to-fine MILP with LP time compression; infeasibility reasons, margin fallback",
 )
