@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -32,6 +33,7 @@ _FOREIGN = textwrap.dedent("""
     from pymavlink import mavutil
     from pymavlink.dialects.v20 import common as m
     port, sysid = int(sys.argv[1]), int(sys.argv[2])
+    north_m = float(sys.argv[4]) if len(sys.argv) > 4 else 100.0
     c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
                                    source_component=1, dialect="common")
     mav = m.MAVLink(c, sysid, 1)
@@ -43,7 +45,7 @@ _FOREIGN = textwrap.dedent("""
         t_ms = int((time.monotonic() - t0) * 1000) + 500_000
         mav.heartbeat_send(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, flags, posctl,
                            m.MAV_STATE_ACTIVE)
-        mav.local_position_ned_send(t_ms, 100.0, 100.0, -50.0, 3.0, 3.0, 0.0)
+        mav.local_position_ned_send(t_ms, north_m, 100.0, -50.0, 3.0, 3.0, 0.0)
         mav.extended_sys_state_send(0, m.MAV_LANDED_STATE_IN_AIR)
         mav.command_ack_send(m.MAV_CMD_COMPONENT_ARM_DISARM, m.MAV_RESULT_DENIED, 0, 0, 245, 191)
         if k % 10 == 0:
@@ -70,7 +72,7 @@ def _stop(proc: subprocess.Popen) -> None:
 
 @pytest.fixture()
 def two_vehicles():
-    """(port, mission): system 42 sending to the ground's port, then the SITL (system 1)."""
+    """(port, sitl process): system 42 sending to the ground's port, then the SITL (system 1)."""
     port = free_udp_port()
     foreign = _start([sys.executable, "-c", _FOREIGN, str(port), "42", FOREIGN_TEXT])
     sim = None
@@ -79,21 +81,25 @@ def two_vehicles():
         sim = _start([sys.executable, "-m", "sim", "--speed", "10", "--listen", "0",
                       "--target", f"127.0.0.1:{port}", "--start", "0.5,0.5,0"])
         assert sim.stdout.readline().startswith("sitl: ready")
-        yield port
+        yield port, sim
     finally:
         if sim is not None:
             _stop(sim)
         _stop(foreign)
 
 
-def test_two_autopilots_refused_then_target_system_flies(tmp_path, two_vehicles):
-    port = two_vehicles
-    mission = _mission(tmp_path, """
+def _framed(tmp_path):
+    return _mission(tmp_path, """
         [frame]
         m_per_unit = 1.0
         origin_ned_m = [0.0, 0.0]
         alt_m = 2.0
     """, "framed.toml")
+
+
+def test_two_autopilots_refused_then_target_system_flies(tmp_path, two_vehicles):
+    port, _ = two_vehicles
+    mission = _framed(tmp_path)
     url = f"udpin:127.0.0.1:{port}"
 
     refused = tmp_path / "refused.mcap"
@@ -163,6 +169,35 @@ def _replay_locks_too(url: str, log_path, tmp_path) -> None:
     assert again.metadata["lock"]["vehicle_sysid"] == "1"
     assert int(again.metadata["lock"]["foreign_frames"]) > 50
     assert float(np.abs(again.states.pos_ned_m[:, :2]).max()) < 10.0
+
+
+def test_another_systems_chatter_does_not_keep_a_lost_vehicle_alive():
+    """Telemetry over real UDP: system 1 (a second copy of the pymavlink script, at N 1 m)
+    is locked, then dies while system 42 keeps sending. The vehicle's silence grows (what
+    the watchdog's link-lost check reads) although the link itself never goes quiet, and
+    the position stays system 1's."""
+    from ras_mav.link.telemetry import Telemetry
+    from ras_mav.link.transport import open_link
+
+    port = free_udp_port()
+    link = open_link(f"udpin:127.0.0.1:{port}")
+    foreign = _start([sys.executable, "-c", _FOREIGN, str(port), "42", FOREIGN_TEXT])
+    vehicle = _start([sys.executable, "-c", _FOREIGN, str(port), "1", "vehicle", "1.0"])
+    tel = Telemetry(link, target_system=1)
+    try:
+        assert tel.wait_heartbeat(10.0).sysid == 1
+        assert tel.wait(lambda t: t.state is not None, 5.0)
+        assert tel.silent_for_s() < 0.5
+        _stop(vehicle)
+        time.sleep(1.0)
+        assert tel.silent_for_s() > 0.9 and link.silent_for_s() < 0.3
+        assert tel.state is not None and tel.state.pos_ned_m[0] == 1.0
+        assert tel.lock.foreign()[42] > 10
+    finally:
+        tel.close()
+        link.close()
+        _stop(vehicle)
+        _stop(foreign)
 
 
 def _frame(sysid: int, name: str = "HEARTBEAT", gcs: bool = False, t_ns: int = 0):

@@ -87,7 +87,7 @@ class Vehicle:
 
     def silent(self) -> bool:
         """The link counts as lost (nobody to talk to)."""
-        return self.link.silent_for_s() > self.watchdog.loss_s(self.tel.clock.rate)
+        return self.tel.silent_for_s() > self.watchdog.loss_s(self.tel.clock.rate)
 
     def leave_offboard(self) -> None:
         self.watchdog.in_offboard = False
@@ -131,4 +131,4 @@ class Vehicle:
         st, err = self.tel.state, None
         if track and st is not None and self.follower is not None:
             err = self.follower.track_error_m(st.t_s - self.t0_s, st.pos_ned_m)
-        return Observation(self.link.silent_for_s(), self.tel.mode, self.tel.clock.rate, err)
+        return Observation(self.tel.silent_for_s(), self.tel.mode, self.tel.clock.rate, err)

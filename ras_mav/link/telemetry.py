@@ -70,6 +70,7 @@ class Telemetry:
         self.identity: Identity | None = None  # set by wait_heartbeat, from the lock
         self._on_foreign = on_foreign
         self._told: set[int] = set()  # foreign systems already reported
+        self._last_vehicle_ns: int | None = None  # ground time of the vehicle's last frame
         self.modes = protocol.PX4_MODES
         self._on_state = on_state
         self._on_text = on_statustext
@@ -108,6 +109,14 @@ class Telemetry:
 
     def param(self, name: str) -> float | None:
         return self._latest.params.get(name)
+
+    def silent_for_s(self) -> float:
+        """Seconds since the vehicle's last frame: another system's chatter does not keep a
+        lost vehicle alive (the link's last frame of anyone until the lock)."""
+        last = self._last_vehicle_ns
+        if last is None:
+            return self.link.silent_for_s()
+        return (self.link.clock.monotonic_ns() - last) / 1e9
 
     # -- waits ---------------------------------------------------------------------------
     def wait(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> bool:
@@ -180,6 +189,7 @@ class Telemetry:
         if not vehicle:
             self._foreign(frame)
             return
+        self._last_vehicle_ns = frame.t_mono_ns
         msg, name = frame.msg, frame.name
         latest = self._latest
         if name == "HEARTBEAT":
