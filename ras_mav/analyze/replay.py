@@ -70,7 +70,7 @@ def replay(src: FlightLog, url: str, out: Path, speed: float = 1.0,
 
     The endpoint's vehicle is locked as `fly` locks it (`target_system` picks one among
     several); it must be the system the recorded frames address, since they go out as they
-    are (LinkError otherwise, before anything but heartbeats is sent)."""
+    are (LinkError otherwise, before any is sent)."""
     if not (math.isfinite(speed) and speed > 0):
         raise UsageError("--speed", "a positive number", speed)
     tx = [f for f in src.frames if f.direction == "tx"]

@@ -44,7 +44,7 @@ class RecordedSession:
         self.link = open_link(url, tap=recorder.frame, clock=clock)
         self.telemetry = Telemetry(self.link, VehicleClock(rate, clock), on_state=topics.state,
                                    on_statustext=topics.statustext, target_system=target_system,
-                                   on_foreign=lambda f: topics.foreign(f.sysid, f.compid, f.name))
+                                   on_foreign=topics.foreign)
         self.action = Action(self.link, self.telemetry)
         self.offboard = Offboard(self.link, self.telemetry, self.action,
                                  on_sent=self.topics.setpoint)

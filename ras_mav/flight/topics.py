@@ -18,6 +18,7 @@ from ras_mav import __version__
 from ras_mav.clock import Clock
 from ras_mav.link.offboard import Sent
 from ras_mav.link.telemetry import VehicleState
+from ras_mav.link.transport import MavFrame
 from ras_mav.mission import Mission
 from ras_mav.plan import Plan
 from ras_mav.record import schemas
@@ -72,10 +73,11 @@ class FlightTopics:
         self.rec.metadata("vehicle", {"sysid": str(sysid), "compid": str(compid),
                                       "autopilot": persona, "type": str(vehicle_type)})
 
-    def foreign(self, sysid: int, compid: int, name: str) -> None:
+    def foreign(self, frame: MavFrame) -> None:
         """The first frame of another system after the lock (counted, never used)."""
-        self.say(f"ignoring system {sysid} (not the vehicle): its frames are counted, never "
-                 f"used (first: {name} from {sysid}/{compid})", schemas.WARNING)
+        self.say(f"ignoring system {frame.sysid} (not the vehicle): its frames are counted, "
+                 f"never used (first: {frame.name} from {frame.sysid}/{frame.compid})",
+                 schemas.WARNING)
 
     def lock(self, summary: dict[str, str]) -> None:
         """Which system was the vehicle and how many frames came from others (`lock`)."""

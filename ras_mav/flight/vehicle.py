@@ -35,7 +35,7 @@ class Vehicle:
         self.link, self.topics = link, topics
         self.tel = Telemetry(link, VehicleClock(speed, link.clock), on_state=topics.state,
                              on_statustext=topics.statustext, target_system=target_system,
-                             on_foreign=lambda f: topics.foreign(f.sysid, f.compid, f.name))
+                             on_foreign=topics.foreign)
         self.action = Action(link, self.tel)
         self.off = Offboard(link, self.tel, self.action, on_sent=topics.setpoint)
         self.watchdog = Watchdog(link.clock, self._observe, self.tel.modes.offboard,
