@@ -18,16 +18,14 @@ from conftest import MISSIONS, run_cli
 from ras_mav.campaign import expand, load_spec
 from ras_mav.cli.main import main
 
-# A mission whose target is walled off: rrt-paper searches until its time limit, so each
-# case lasts a known time (a worker can be killed in the middle of one).
+# A mission whose target is a 1 mm pinhole: reachable (the geometric check lets it through),
+# but rrt-paper practically never stops inside it, so it searches until its time limit and
+# each case lasts a known time (a worker can be killed in the middle of one).
 WALLED = """
 name = "walled"
-[[unsafe]]
-x = [3.5, 3.9]
-y = [3.5, 5.0]
-[[unsafe]]
-x = [3.9, 5.0]
-y = [3.5, 3.9]
+[target]
+x = [4.5, 4.501]
+y = [4.5, 4.501]
 [start]
 x = 0.5
 y = 0.5
