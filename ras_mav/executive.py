@@ -1,9 +1,11 @@
 """fly(mission, plan, link, recorder) -> FlightResult: the flight as a sequence of phases.
 
-connect (first vehicle heartbeat) -> preflight (position estimate, health, limits, compile)
--> arm -> takeoff -> prime (setpoints before the mode switch, PX4's rule) -> offboard
-(OFFBOARD on PX4, GUIDED on ArduPilot) -> go to the plan's start -> stream the compiled plan
-on the vehicle's clock with the path follower's correction -> stay -> land and disarm (or
+connect (first vehicle heartbeat) -> preflight (position estimate, health, limits, the
+transit from the vehicle's position to the plan's start planned and verified (transit.py),
+compile) -> arm (from a mode that allows it) -> takeoff -> prime (setpoints before the mode
+switch, PX4's rule) -> offboard (OFFBOARD on PX4, GUIDED on ArduPilot) -> transit and plan
+as one stream on the vehicle's clock with the path follower's correction (the transit's
+setpoints have negative stream times, the plan's start at 0) -> stay -> land and disarm (or
 hold). The watchdog ends any phase early (link lost, vehicle left offboard, tracking error
 over the bound, time limit) with a one-line reason; the vehicle then goes to the
 autopilot's hold. The flown track is judged last, by the one flown verdict.
@@ -30,14 +32,14 @@ from ras_mav.plan import Plan
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
 from ras_mav.setpoints import SetpointStream, VehicleLimits
-from ras_mav.trajectory import compile_with_headroom, goto_stream
+from ras_mav.trajectory import transit_stream
+from ras_mav.transit import Transit, plan_transit
 from ras_mav.verify import Verdict
 
 __all__ = ["Abort", "FlightResult", "fly"]
 
 DEFAULT_LIMITS = VehicleLimits(1.0, 1.0)  # when the vehicle does not report its own
 STREAM_LEAD_S = 0.1  # vehicle seconds between scheduling a stream and its first setpoint
-_BEFORE_STREAM = ("connect", "preflight", "arm", "takeoff", "prime", "goto")
 
 
 def fly(mission: Mission, plan: Plan, link: Link, recorder: Recorder, *, hold: bool = False,
@@ -56,12 +58,6 @@ def _refused(what: str, r: ActionResult) -> Abort:
 def _level_at(alt_m: float) -> Callable[[VehicleState], bool]:
     """Climbed to alt_m above home (within 0.15 m) and no longer climbing."""
     return lambda st: abs(st.pos_ned_m[2] + alt_m) < 0.15 and abs(st.vel_ned_mps[2]) < 0.2
-
-
-def _settled_at(pos_ned_m: np.ndarray) -> Callable[[VehicleState], bool]:
-    """Within 5 cm of pos_ned_m and at rest (below 5 cm/s)."""
-    return lambda st: bool(np.linalg.norm(st.pos_ned_m - pos_ned_m) < 0.05
-                           and np.linalg.norm(st.vel_ned_mps) < 0.05)
 
 
 def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopics,
@@ -90,6 +86,8 @@ class _Flight:
         self.phase = "connect"
         self.limits = DEFAULT_LIMITS
         self.stream: SetpointStream | None = None
+        self.transit: Transit | None = None
+        self.streamed = False  # the stream (transit, then plan) began: the vehicle flew
 
     def run(self) -> FlightResult:
         self.topics.plan_side(self.m, self.plan, self.link.url)
@@ -98,7 +96,7 @@ class _Flight:
         try:
             try:
                 for phase in (self._connect, self._preflight, self._arm, self._takeoff,
-                              self._prime_and_offboard, self._go_to_start, self._stream,
+                              self._prime_and_offboard, self._transit, self._stream,
                               self._stay):
                     phase()
                 completed, reason = True, "flew the plan and held the target"
@@ -117,15 +115,17 @@ class _Flight:
             heartbeat.stop()
             self.v.close()
         verdict = None
-        if self.stream is not None and self.phase not in _BEFORE_STREAM:
+        if self.stream is not None and self.streamed:
             verdict = _flown_verdict(self.m, self.plan, self.stream, self.topics, self.v)
         ok, reason = concluded(completed, reason, verdict)
+        self.topics.outcome(self.streamed, completed, reason)
         persona = self.tel.identity.persona if self.tel.identity else ""
         states, t0 = self.topics.states, self.v.t0_s
         flight_s = max(0.0, states[-1].t_s - t0) if states and self.stream else 0.0
         return FlightResult(ok, completed, reason, verdict, self.stream, persona,
                             self.v.watchdog.max_track_error_m, self.off.skipped,
-                            list(self.off.send_mono_ns), flight_s, interrupted)
+                            list(self.off.send_mono_ns), flight_s, interrupted,
+                            flown=self.streamed)
 
     # -- the phases ----------------------------------------------------------------------
     def _connect(self) -> None:
@@ -144,17 +144,35 @@ class _Flight:
             raise Abort("preflight: the vehicle reports unhealthy sensors (SYS_STATUS)")
         self.action.request_home_position()
         self.limits = self.v.limits() or DEFAULT_LIMITS
-        self.stream = compile_with_headroom(self.plan, self.m.frame, self.limits,
-                                            self.m.flight.headroom)
+        self.transit = self._plan_transit(self.v.state("preflight"))
+        self.stream = transit_stream(self.transit, self.plan, self.m.frame, self.limits,
+                                     self.m.flight.headroom)
         self.topics.stream(self.stream.to_dict())
         for note in self.stream.notes:
             self.topics.say(note, schemas.WARNING)
 
+    def _plan_transit(self, st: VehicleState) -> Transit:
+        """The verified transit from the point below the vehicle (takeoff is straight up)
+        to the plan's start, or Abort before arming with the reason."""
+        x_from = np.zeros(4)
+        x_from[[0, 2]] = self.m.frame.from_ned(st.pos_ned_m)
+        transit = plan_transit(self.m, x_from, self.plan.x0)
+        if isinstance(transit, str):
+            raise Abort(f"no safe transit to the plan's start: {transit}")
+        self.topics.transit(transit)
+        return transit
+
     def _arm(self) -> None:
-        if self.tel.modes.offboard == "GUIDED":  # ArduPilot arms in the mode it flies in
-            r = self.action.set_mode("GUIDED")
+        """Arm from a mode that allows it: ArduPilot arms in GUIDED, the mode it flies in;
+        PX4 refuses in LAND and RTL (a landed vehicle sits in LAND), so it goes to Hold."""
+        modes = self.tel.modes
+        want = "GUIDED" if modes.offboard == "GUIDED" else modes.hold
+        was = self.tel.mode
+        if was != want:
+            r = self.action.set_mode(want)
             if not r.ok:
-                raise _refused("GUIDED", r)
+                raise _refused(f"mode {want} (to arm in)", r)
+            self.topics.say(f"mode {was or '?'} -> {want}, a mode that allows arming")
         self._enter("arm")
         r = self.v.confirmed(self.action.arm(), lambda t: t.armed, 2.0)
         if not r.ok:
@@ -178,19 +196,22 @@ class _Flight:
             raise _refused(self.tel.modes.offboard, r)
         self.v.watchdog.in_offboard = True
 
-    def _go_to_start(self) -> None:
-        start = self._compiled().pos_ned_m[0]
-        self._enter("goto", "to the plan's start")
-        go = goto_stream(self.v.state("goto").pos_ned_m, start, self.limits,
-                         self._compiled().rate_hz)
-        self.v.stream(go, self.tel.clock.now() + STREAM_LEAD_S, "goto", 20.0)
-        self.v.watch(self.v.reached(_settled_at(start)), 20.0, "goto")
+    def _transit(self) -> None:
+        """Stream from the transit's first setpoint; the plan's start is stream time 0."""
+        stream = self._compiled()
+        lead_s = -float(stream.t_s[0])
+        self._enter("transit", f"{lead_s:.2f} s to the plan's start")
+        self.v.follow(PathFollower(stream), self.tel.clock.now() + STREAM_LEAD_S + lead_s)
+        self.off.stream(stream, self.v.t0_s, self.v.correction, phase="stream")
+        self.streamed = True
+        self.v.watch(lambda: self.tel.clock.now() >= self.v.t0_s, lead_s + 10.0, "transit",
+                     track=True)
 
     def _stream(self) -> None:
         stream = self._compiled()
         self._enter("stream")
-        self.v.follow(PathFollower(stream), self.tel.clock.now() + STREAM_LEAD_S)
-        self.v.stream(stream, self.v.t0_s, "stream", 10.0, self.v.correction)
+        self.v.watch(lambda: self.off.wait_stream(0.0), stream.duration_s + 10.0, "stream",
+                     track=True)
 
     def _stay(self) -> None:
         self._enter("stay")

@@ -1,59 +1,15 @@
-"""Trajectory helpers beside the compiler: short setpoint streams the flight needs that are
-not the plan itself (today: the straight line to the plan's start)."""
+"""Trajectory helpers beside the compiler: the plan compiled within the headroom, and the
+transit (transit.py) and the plan compiled as one stream."""
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
+import dataclasses
 
 from ras_mav.compiler import compile_plan
 from ras_mav.frames import FieldFrame
 from ras_mav.plan import Plan
 from ras_mav.setpoints import SetpointStream, VehicleLimits
-
-GOTO_LIMIT_SHARE = 0.5  # the go-to-start line runs at half the vehicle's limits
-
-
-def rest_to_rest_profile(dist_m: float, accel_mps2: float, speed_mps: float,
-                         rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Minimum-time rest-to-rest trapezoid over dist_m (bang-coast-bang, triangular if the
-    speed limit is not reached), sampled at rate_hz: t_s, s_m, v_mps, a_mps2 (M,) each; the
-    last sample is at the end time, at rest."""
-    amax, vmax = accel_mps2, speed_mps
-    t_acc = min(vmax / amax, math.sqrt(dist_m / amax))
-    v_peak = amax * t_acc
-    t_cruise = max(0.0, (dist_m - amax * t_acc**2) / v_peak)
-    total = 2 * t_acc + t_cruise
-    t = np.minimum(np.arange(int(math.ceil(total * rate_hz)) + 1) / rate_hz, total)
-    s, v, acc = np.empty_like(t), np.empty_like(t), np.empty_like(t)
-    for i, ti in enumerate(t):
-        if ti < t_acc:
-            s[i], v[i], acc[i] = 0.5 * amax * ti**2, amax * ti, amax
-        elif ti < t_acc + t_cruise:
-            s[i], v[i], acc[i] = 0.5 * amax * t_acc**2 + v_peak * (ti - t_acc), v_peak, 0.0
-        else:
-            r = max(0.0, total - ti)
-            s[i], v[i], acc[i] = dist_m - 0.5 * amax * r**2, amax * r, -amax
-    acc[-1] = 0.0
-    return t, s, v, acc
-
-
-def goto_stream(a: np.ndarray, b: np.ndarray, limits: VehicleLimits, rate_hz: float
-                ) -> SetpointStream:
-    """A rest-to-rest straight line a -> b (NED, m) at half the vehicle's limits."""
-    d = b - a
-    dist = float(np.linalg.norm(d))
-    if dist < 1e-6:
-        t = np.array([0.0, 1.0 / rate_hz])
-        p = np.tile(b, (2, 1))
-        z = np.zeros_like(p)
-        return SetpointStream(t, p, z, z.copy(), rate_hz=rate_hz)
-    u = d / dist
-    t, s, v, acc = rest_to_rest_profile(dist, GOTO_LIMIT_SHARE * limits.accel_max_mps2,
-                                        GOTO_LIMIT_SHARE * limits.speed_max_mps, rate_hz)
-    return SetpointStream(t, a + np.outer(s, u), np.outer(v, u), np.outer(acc, u),
-                          rate_hz=rate_hz)
+from ras_mav.transit import Transit, join
 
 
 def compile_with_headroom(plan: Plan, frame: FieldFrame, limits: VehicleLimits,
@@ -64,3 +20,14 @@ def compile_with_headroom(plan: Plan, frame: FieldFrame, limits: VehicleLimits,
     without it)."""
     budget = VehicleLimits(limits.accel_max_mps2 * headroom, limits.speed_max_mps)
     return compile_plan(plan, frame, budget)
+
+
+def transit_stream(transit: Transit, plan: Plan, frame: FieldFrame, limits: VehicleLimits,
+                   headroom: float) -> SetpointStream:
+    """Transit and plan compiled as one stream (one stretch, so the transit ends on the
+    plan's first setpoint at its velocity), its times shifted so that the plan's start is
+    t_s = 0: the transit's setpoints have negative stream times, and the stream's duration,
+    reach time and everything after 0 are those of the plan alone."""
+    s = compile_with_headroom(join(transit, plan), frame, limits, headroom)
+    lead_s = transit.duration_s * s.stretch  # on a setpoint unless stretched (then between)
+    return dataclasses.replace(s, t_s=s.t_s - lead_s, reach_t_s=s.reach_t_s - lead_s)

@@ -54,10 +54,16 @@ def _mark(ax: plt.Axes, markers: list[Marker], label_top: bool = True) -> None:
 
 def field_figure(problem: Problem, plan: Plan | None, flown_xy: np.ndarray,
                  violation_xy: tuple[float, float] | None = None,
-                 baseline_xy: np.ndarray | None = None, title: str = "") -> bytes:
-    """Field, boxes and target; planned path dashed, flown path solid, start, violation."""
+                 baseline_xy: np.ndarray | None = None, title: str = "",
+                 transit: Plan | None = None) -> bytes:
+    """Field, boxes and target; planned path dashed (the transit to its start dotted),
+    flown path solid (all of its airborne time), start, violation."""
     fig, ax = plt.subplots(figsize=(6.2, 6.4))
     draw_field(ax, problem)
+    if transit is not None and transit.n_steps:
+        d = dense_path(transit)
+        ax.plot(d[:, 0], d[:, 1], ":", color=_PLAN, linewidth=1.6, label="planned transit",
+                zorder=4)
     if plan is not None:
         d = dense_path(plan)
         ax.plot(d[:, 0], d[:, 1], "--", color=_PLAN, linewidth=1.6, label="planned", zorder=4)

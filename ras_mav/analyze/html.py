@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ras_mav.analyze import figures as drawing
+from ras_mav.analyze import spec as spec_check
 from ras_mav.analyze.export import write_atomic
 from ras_mav.analyze.metrics import mode_changes
 from ras_mav.analyze.report import FlightReport, _f
@@ -65,10 +66,12 @@ def figures(report: FlightReport, baseline: FlightReport | None = None) -> dict[
     r, prob = report, report.mission.problem
     fv = r.spec.first_violation_state
     viol_xy = (fv["x"][0], fv["x"][2]) if fv else None
-    verdict = "spec held" if r.ok else f"spec violated: {fv['check'] if fv else '?'}"
+    verdict = "spec held" if r.ok else f"spec violated: {fv['check'] if fv else '?'}" \
+        if not r.spec.ok else "aborted"
     out = {"field": drawing.field_figure(prob, r.log.plan, r.flown_xy(), viol_xy,
                                    baseline.flown_xy() if baseline else None,
-                                   f"{r.mission.name}: planned vs flown ({verdict})")}
+                                   f"{r.mission.name}: planned vs flown ({verdict})",
+                                   transit=spec_check.transit_of(r.log))}
     markers = [drawing.Marker(e.t_s, e.text, "failsafe" if e.kind == "failsafe" else "mode")
                for e in mode_changes(r.events)]
     if fv is not None:

@@ -34,8 +34,19 @@ class FlightReport:
     notes: list[str]
 
     @property
+    def outcome(self) -> dict[str, Any] | None:
+        return spec_check.outcome_of(self.log)
+
+    @property
+    def aborted(self) -> str | None:
+        """Why the flight did not complete (None: it completed, or the log does not say)."""
+        o = self.outcome
+        return None if o is None or o.get("completed", True) else str(o.get("reason", ""))
+
+    @property
     def ok(self) -> bool:
-        return self.spec.ok
+        """The spec held on a flight that flew the mission to its end."""
+        return self.spec.ok and self.aborted is None
 
     @property
     def truncated(self) -> bool:
@@ -50,8 +61,12 @@ class FlightReport:
 
     def flown_xy(self) -> np.ndarray:
         """Flown field positions (S, 2) in the analysis window."""
-        t = self.track.t_s
-        win = (t >= self.timing.t0_vehicle_s - 1.0) & (t <= self.timing.end_vehicle_s)
+        t, w = self.track.t_s, spec_check.recorded_window(self.log)
+        lo = w.air_from_vehicle_s if w is not None and w.air_from_vehicle_s is not None \
+            else self.timing.t0_vehicle_s - 1.0
+        hi = w.air_to_vehicle_s if w is not None and w.air_to_vehicle_s is not None \
+            else self.timing.end_vehicle_s
+        win = (t >= lo) & (t <= hi)
         return self.mission.frame.from_ned(self.track.pos_ned_m[win])
 
     def summary(self) -> dict[str, float]:
@@ -73,6 +88,7 @@ class FlightReport:
     def to_dict(self) -> dict[str, Any]:
         return {
             "log": str(self.log.path), "mission": self.mission.name, "ok": self.ok,
+            "flown": True, "completed": self.aborted is None, "aborted": self.aborted,
             "truncated": self.truncated, "truncated_from_s": self.truncated_from_s(),
             "chunks": self.log.chunks, "notes": self.notes,
             "clock": {"speed_factor": self.timing.clock.rate, "stretch": self.timing.stretch,
@@ -84,8 +100,24 @@ class FlightReport:
         }
 
 
+class NotFlown(Exception):
+    """The log records a flight that never streamed (aborted before the transit)."""
+
+
+def not_flown_reason(log: FlightLog) -> str | None:
+    """The logged reason when `fly` recorded that nothing was flown, else None."""
+    o = spec_check.outcome_of(log)
+    if o is None or o.get("flown", True):
+        return None
+    return str(o.get("reason", "")) or "no reason recorded"
+
+
 def analyze(log: FlightLog, threshold_m: float = metrics.TRACK_THRESHOLD_M) -> FlightReport:
-    """Every check and metric of one flight log. Raises LogFormatError if unusable."""
+    """Every check and metric of one flight log. Raises LogFormatError if unusable and
+    NotFlown if the log records a flight that never happened."""
+    reason = not_flown_reason(log)
+    if reason is not None:
+        raise NotFlown(reason)
     mission = spec_check.mission_of(log)
     track = spec_check.track_of(log)
     timing = spec_check.timing_of(log, track)
@@ -132,7 +164,9 @@ def _f(x: Any, spec: str = ".3f") -> str:
 def markdown(report: FlightReport, baseline: list[dict[str, Any]] | None = None) -> str:
     """The short summary printed on stdout."""
     r, v = report, report.spec.verdict
-    lines = [f"# {r.log.path.name}: {'SPEC HELD' if r.ok else 'SPEC VIOLATED'}", ""]
+    head = "SPEC HELD" if r.ok else "SPEC VIOLATED" if not r.spec.ok else \
+        f"FLIGHT ABORTED: {r.aborted}"
+    lines = [f"# {r.log.path.name}: {head}", ""]
     started = r.log.metadata.get("run", {}).get("start_time") or _start(r.log)
     lines.append(f"mission **{r.mission.name}**, avoid = {v.avoid.value}, "
                  f"{_f(r.summary()['flight_s'], '.1f')} s checked at tau = "

@@ -22,7 +22,9 @@ import numpy as np
 
 from ras_mav.errors import LogFormatError, RasMavError
 from ras_mav.flight import verdict as flown
+from ras_mav.flight.topics import ATTACH_TRANSIT
 from ras_mav.mission import Mission, parse_mission
+from ras_mav.plan import Plan
 from ras_mav.record import FlightLog, schemas
 from ras_mav.verify import Verdict
 
@@ -162,6 +164,25 @@ def _median_rate(t_s: np.ndarray) -> float:
     return 1.0 / float(np.median(d)) if len(d) and np.median(d) > 0 else 50.0
 
 
+def outcome_of(log: FlightLog) -> dict[str, Any] | None:
+    """How `fly` said the flight ended (flown, completed, reason), or None (older logs)."""
+    for check in log.checks:
+        if check.get("kind") == "outcome":
+            return check
+    return None
+
+
+def transit_of(log: FlightLog) -> Plan | None:
+    """The transit plan `fly` flew to the plan's start (None if the log has none)."""
+    blob = log.attachments.get(ATTACH_TRANSIT)
+    if blob is None:
+        return None
+    try:
+        return Plan.from_dict(json.loads(blob), f"{log.path}:{ATTACH_TRANSIT}")
+    except (ValueError, RasMavError):
+        return None
+
+
 def recorded_window(log: FlightLog) -> flown.FlownWindow | None:
     """The window `fly` judged, from the log's flown /check/results (None if absent)."""
     for check in log.checks:
@@ -207,8 +228,13 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
                                  window)
     verdict, samples, sample_t = judged.verdict, judged.samples, judged.sample_t_s
     pos, vel = judged.pos_ned_m, judged.vel_ned_mps
-    # Per-box clearance on every telemetry sample in the window, plus the tau samples.
-    in_win = (track.t_s >= timing.t0_vehicle_s) & (track.t_s <= timing.end_vehicle_s)
+    # Per-box clearance on every telemetry sample in the window (the whole airborne span
+    # when the log has one: the transit and the landing too), plus the tau samples.
+    lo_v = window.air_from_vehicle_s if window.air_from_vehicle_s is not None \
+        else timing.t0_vehicle_s
+    hi_v = window.air_to_vehicle_s if window.air_to_vehicle_s is not None \
+        else timing.end_vehicle_s
+    in_win = (track.t_s >= lo_v) & (track.t_s <= hi_v)
     dense_xy = np.vstack([mission.frame.from_ned(track.pos_ned_m[in_win]), samples[:, [0, 2]]])
     dense_t = np.concatenate([track.t_s[in_win] - timing.t0_vehicle_s, sample_t])
     order = np.argsort(dense_t, kind="stable")

@@ -23,7 +23,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Check the flown track of an MCAP flight log against the mission's spec "
         "(first violation, clearance per box), measure tracking, the setpoint stream and the "
         "link, and print a Markdown summary. Exit 0 the spec held, 1 it did not, 2 the file "
-        "is unusable.")
+        "is unusable; a log of a flight that never happened: \"not flown: <reason>\", exit 1.")
     p.add_argument("log", help="flight log (.mcap) written by ras-mav fly or replay")
     p.add_argument("--report", metavar="OUT.html", help="write a self-contained HTML report")
     p.add_argument("--csv", metavar="DIR", help="write one CSV per topic and merged.csv")
@@ -55,7 +55,14 @@ def run(args: argparse.Namespace) -> int:
     log = open_flight(args.log)
     if args.salvage:
         print(salvage(args.log, args.salvage).line(args.salvage), file=sys.stderr)
-    rep = report.analyze(log, args.threshold)
+    try:
+        rep = report.analyze(log, args.threshold)
+    except report.NotFlown as exc:
+        if args.json:
+            print_json({"log": args.log, "ok": False, "flown": False, "reason": str(exc)})
+        else:
+            print(f"not flown: {exc}")
+        return 1
     base = comparison = None
     if args.baseline:
         base = report.analyze(open_flight(args.baseline), args.threshold)

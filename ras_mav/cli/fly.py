@@ -156,8 +156,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
 
     def progress(line: str) -> None:
         if line.startswith("["):
-            if tty:
-                sys.stderr.write("\r" + line[:110])
+            if tty:  # overwrite the whole last line: no tail of a longer one stays
+                sys.stderr.write("\r" + line[:110].ljust(110))
                 sys.stderr.flush()
         else:
             if tty:
@@ -261,13 +261,19 @@ def _report(result: FlightResult, log: Path, as_json: bool, log_problem: str | N
         print_json({**result.to_dict(), "log": str(log), "log_ok": log_problem is None,
                     "log_error": log_problem})
         return
-    print(f"flight: {'completed' if result.completed else 'ABORTED'}: {result.reason}")
-    if result.stream is not None:
-        print(f"  {len(result.stream)} setpoints at {result.stream.rate_hz:g} Hz, stretch "
+    if not result.flown:
+        print(f"not flown: {result.reason}")
+        print(f"  flown verdict: not flown ({result.sent_setpoints} stream setpoints sent)")
+    else:
+        print(f"flight: {'completed' if result.completed else 'ABORTED'}: {result.reason}")
+    if result.flown and result.stream is not None:
+        print(f"  {result.sent_setpoints} of {len(result.stream)} setpoints sent at "
+              f"{result.stream.rate_hz:g} Hz (transit included), stretch "
               f"{result.stream.stretch:g}, skipped {result.skipped_setpoints}, max tracking "
               f"error {result.max_track_error_m:.3f} m")
-    if result.verdict is not None:
-        print(f"  flown verdict: {'SATISFIED' if result.verdict.ok else 'FAILED'}")
+    if result.flown and result.verdict is not None:
+        ok = "SATISFIED" if result.completed else "not satisfied (the flight did not complete)"
+        print(f"  flown verdict: {ok if result.verdict.ok else 'FAILED'}")
         for line in result.verdict.summary_lines():
             print("  " + line)
     if log_problem is not None:

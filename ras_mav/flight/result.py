@@ -22,9 +22,16 @@ class FlightResult:
     send_mono_ns: list[int] = field(default_factory=list)
     flight_time_s: float = 0.0  # vehicle time from stream start to end of stay
     interrupted: bool = False
+    flown: bool = True  # the setpoint stream began (False: aborted before, nothing flown)
+
+    @property
+    def sent_setpoints(self) -> int:
+        """Stream setpoints actually sent (the transit's and the plan's)."""
+        return len(self.send_mono_ns)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ok": self.ok, "completed": self.completed, "reason": self.reason,
+        return {"ok": self.ok, "flown": self.flown, "completed": self.completed,
+                "reason": self.reason, "sent_setpoints": self.sent_setpoints,
                 "persona": self.persona, "max_track_error_m": self.max_track_error_m,
                 "skipped_setpoints": self.skipped_setpoints,
                 "flight_time_s": self.flight_time_s, "interrupted": self.interrupted,
@@ -35,7 +42,7 @@ class FlightResult:
 def concluded(completed: bool, reason: str, verdict: Verdict | None) -> tuple[bool, str]:
     """ok and the one-line reason: a completed flight whose flown track fails the spec
     is not ok, and says which check failed first."""
-    ok = completed and verdict is not None and verdict.ok
+    ok = completed and verdict is not None and verdict.ok  # nothing flown is never ok
     if completed and verdict is not None and not verdict.ok:
         fv = verdict.first_violation
         reason = f"flown track fails the spec: {fv.name} ({fv.detail})" if fv else reason

@@ -22,8 +22,10 @@ from ras_mav.mission import Mission
 from ras_mav.plan import Plan
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
+from ras_mav.transit import Transit
 from ras_mav.verify import Verdict, verify
 
+ATTACH_TRANSIT = "transit.json"  # the transit plan (ras-mav.plan/1), when the flight has one
 _UNSAFE_RGBA = {"r": 0.9, "g": 0.2, "b": 0.2, "a": 0.6}
 _TARGET_RGBA = {"r": 0.2, "g": 0.8, "b": 0.3, "a": 0.4}
 
@@ -79,6 +81,20 @@ class FlightTopics:
     def flown_verdict(self, v: Verdict) -> None:
         self.rec.message(schemas.CHECKS, {"kind": "flown", **v.to_dict()})
 
+    def transit(self, t: Transit) -> None:
+        """The verified transit to the plan's start: attached, its verdict, one line."""
+        self.rec.attach(ATTACH_TRANSIT, json.dumps(t.plan.to_dict()).encode(),
+                        "application/json")
+        self.rec.message(schemas.CHECKS, {"kind": "transit", **t.verdict.to_dict()})
+        self.say(f"transit: {t.plan.n_steps} steps ({t.duration_s:.1f} s) by {t.planner} to "
+                 f"the plan's start, lead-in {t.lead_steps} steps, verified (min clearance "
+                 f"{t.verdict.min_clearance:.3f})")
+
+    def outcome(self, flown: bool, completed: bool, reason: str) -> None:
+        """How the flight ended, for `analyze`: a flight that never streamed is not flown."""
+        self.rec.message(schemas.CHECKS, {"kind": "outcome", "flown": flown,
+                                          "completed": completed, "reason": reason})
+
     def plan_side(self, m: Mission, plan: Plan, endpoint: str) -> None:
         """Run metadata, attachments, the plan's trajectory, path, frame, field and verdict."""
         rec = self.rec
@@ -132,7 +148,7 @@ def progress_line(phase: str, st: VehicleState | None, t0_vehicle_s: float, m: M
     t0 during the stream and the stay, else shows 0)."""
     if st is None:
         return f"[{phase}] waiting for telemetry"
-    t_stream_s = st.t_s - t0_vehicle_s if phase in ("stream", "stay") else 0.0
+    t_stream_s = st.t_s - t0_vehicle_s if phase in ("transit", "stream", "stay") else 0.0
     tb = m.problem.target.box
     goal = m.frame.to_ned(np.array([(tb.x_lo + tb.x_hi) / 2, (tb.y_lo + tb.y_hi) / 2]))
     d = float(np.linalg.norm((goal - st.pos_ned_m)[:2]))

@@ -8,6 +8,13 @@ u_max = 1 that the vehicle committed: bounds get FLOWN_BOUND_TOL of slack and re
 end is |v| <= FLOWN_REST_TOL (half the target's v_tol of 0.1). Positions (domain, avoid,
 reach) get no slack. The window is written into the verdict's extra fields, so `analyze`
 judges the same samples `fly` judged.
+
+Avoid covers every airborne second: the boxes are checked on the track resampled at the
+same step over the whole armed time (takeoff, the transit to the plan's start, the plan,
+the stay and the landing), when the window has one (`air_from_vehicle_s`, `air_to_...`);
+reach, stay, field and bounds are judged on the mission part, from t0 on, as before. An
+avoid violation in the transit has a negative first time (stream time, 0 at the plan's
+start).
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from ras_mav.verify import Verdict, check_trajectory
 
 FLOWN_REST_TOL = 0.05  # |v| at the end of the stay, field units
 FLOWN_BOUND_TOL = 0.05  # slack on field/target bounds and on |u|, |v| limits
+AIRBORNE_CHECKS = ("avoid_samples", "avoid_between")  # judged over the whole armed span
 
 
 @dataclass(frozen=True)
@@ -35,6 +43,16 @@ class FlownWindow:
     t0_vehicle_s: float  # vehicle time of stream t_s = 0
     end_vehicle_s: float  # last instant judged
     step_s: float  # tau times the compiler's stretch
+    air_from_vehicle_s: float | None = None  # the armed (airborne) span avoid is judged on
+    air_to_vehicle_s: float | None = None
+
+    def air_times_s(self) -> np.ndarray | None:
+        """Stream times of the airborne avoid samples (None: judge avoid from t0 only)."""
+        if self.air_from_vehicle_s is None or self.air_to_vehicle_s is None:
+            return None
+        n = max(1, int(math.floor((self.air_to_vehicle_s - self.air_from_vehicle_s)
+                                  / self.step_s + 1e-9)))
+        return self.air_from_vehicle_s - self.t0_vehicle_s + np.arange(n + 1) * self.step_s
 
     def sample_times_s(self) -> np.ndarray:
         """Stream times of the samples: 0, step, ... up to the end (at least the first)."""
@@ -43,15 +61,21 @@ class FlownWindow:
         return np.arange(n + 1) * self.step_s
 
     def to_extra(self) -> dict[str, float]:
-        return {"t0_vehicle_s": self.t0_vehicle_s, "end_vehicle_s": self.end_vehicle_s,
-                "step_s": self.step_s}
+        out = {"t0_vehicle_s": self.t0_vehicle_s, "end_vehicle_s": self.end_vehicle_s,
+               "step_s": self.step_s}
+        if self.air_from_vehicle_s is not None and self.air_to_vehicle_s is not None:
+            out.update(air_from_vehicle_s=self.air_from_vehicle_s,
+                       air_to_vehicle_s=self.air_to_vehicle_s)
+        return out
 
     @staticmethod
     def from_extra(d: Mapping[str, Any]) -> FlownWindow | None:
         """The window a recorded flown verdict was judged on, or None if it has none."""
         try:
+            air = (float(d["air_from_vehicle_s"]), float(d["air_to_vehicle_s"])) \
+                if "air_from_vehicle_s" in d else (None, None)
             return FlownWindow(float(d["t0_vehicle_s"]), float(d["end_vehicle_s"]),
-                               float(d["step_s"]))
+                               float(d["step_s"]), *air)
         except (KeyError, TypeError, ValueError):
             return None
 
@@ -89,20 +113,54 @@ def flown_verdict(mission: Mission, t_s: np.ndarray, pos_ned_m: np.ndarray,
             c.first_time_s = float(sample_t[c.first_step])
     verdict.extra.update({"samples": len(sample_t), "rest_tol": FLOWN_REST_TOL,
                           "bound_tol": FLOWN_BOUND_TOL, **window.to_extra()})
+    _avoid_airborne(mission, verdict, t_s, pos_ned_m, vel_ned_mps, window)
     return FlownCheck(verdict, samples, sample_t, pos, vel)
+
+
+def _avoid_airborne(mission: Mission, verdict: Verdict, t_s: np.ndarray,
+                    pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray, window: FlownWindow
+                    ) -> None:
+    """Replace the avoid checks by the same checks over the whole airborne span."""
+    air_t = window.air_times_s()
+    if air_t is None or len(air_t) < 2:
+        return
+    pos, vel = interp_track(t_s, pos_ned_m, vel_ned_mps, window.t0_vehicle_s + air_t)
+    air = check_trajectory(mission.problem, ned_track_to_field(mission.frame, pos, vel), None,
+                           window.step_s, bound_tol=FLOWN_BOUND_TOL)
+    for name in AIRBORNE_CHECKS:
+        c = air.checks[name]
+        if c.first_step is not None and c.first_step < len(air_t):
+            c.first_time_s = float(air_t[c.first_step])
+        c.detail = f"{c.detail} (airborne, from t = {air_t[0]:.2f} s)".lstrip()
+        verdict.checks[name] = c
+    verdict.min_clearance = min(verdict.min_clearance, air.min_clearance)
+    verdict.min_clearance_samples = min(verdict.min_clearance_samples,
+                                        air.min_clearance_samples)
+    verdict.extra["air_samples"] = len(air_t)
+
+
+def airborne_span(t_s: np.ndarray, armed: np.ndarray) -> tuple[float, float] | None:
+    """Vehicle times of the first and last armed state (None if never armed)."""
+    idx = np.nonzero(np.asarray(armed, bool))[0]
+    if not len(idx):
+        return None
+    return float(t_s[idx[0]]), float(t_s[idx[-1]])
 
 
 def judge_flight(mission: Mission, states: Sequence[VehicleState], t0_vehicle_s: float,
                  planned_s: float, step_s: float, **extra: float) -> Verdict | None:
     """The flown verdict at the end of `fly`: from the stream's start to the end of the stay
-    (planned_s after it) or the last state, whichever is first; None with too little track.
+    (planned_s after it) or the last state, whichever is first, and avoid over the whole
+    armed span of `states`; None with too little track.
     `extra` goes into the verdict's extra fields (the log's /check/results)."""
     if sum(1 for st in states if st.t_s >= t0_vehicle_s - 0.5) < 2:
         return None
-    window = FlownWindow(t0_vehicle_s, min(states[-1].t_s, t0_vehicle_s + planned_s), step_s)
+    t = np.array([st.t_s for st in states])
+    air = airborne_span(t, np.array([st.armed for st in states]))
+    window = FlownWindow(t0_vehicle_s, min(states[-1].t_s, t0_vehicle_s + planned_s), step_s,
+                         *(air or (None, None)))
     if len(window.sample_times_s()) < 2:
         return None
-    t = np.array([st.t_s for st in states])
     pos = np.array([st.pos_ned_m for st in states])
     vel = np.array([st.vel_ned_mps for st in states])
     verdict = flown_verdict(mission, t, pos, vel, window).verdict

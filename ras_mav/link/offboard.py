@@ -24,6 +24,8 @@ from ras_mav.link.transport import Link, MavFrame
 from ras_mav.link.vehicle_clock import VehicleClock
 from ras_mav.setpoints import DEFAULT_TYPE_MASK, SetpointStream
 
+TRANSIT_PHASE = "transit"  # the phase of a stream's setpoints at negative stream times
+
 
 @dataclass
 class Sent:
@@ -182,7 +184,8 @@ class Offboard:
                 continue
             pos = s.pos_ned_m[k]
             fb = feedback(float(s.t_s[k]), pos) if feedback is not None else zero
-            self.send_setpoint(k, phase, float(s.t_s[k]), pos, s.vel_ned_mps[k],
+            ph = phase if s.t_s[k] >= 0 else TRANSIT_PHASE  # before the plan's start
+            self.send_setpoint(k, ph, float(s.t_s[k]), pos, s.vel_ned_mps[k],
                                s.acc_ned_mps2[k], fb, s.type_mask)
             k += 1
             if k >= len(s):
