@@ -36,6 +36,12 @@ class LinkError(RasMavError):
     """The MAVLink endpoint is unreachable, silent, or refused a request."""
 
 
+class NoVehicleError(LinkError):
+    """No vehicle answered (no heartbeat in time): the input was fine, the flight failed."""
+
+    exit_status = 1
+
+
 class LogFormatError(RasMavError):
     """A flight log is not a usable MCAP file."""
 

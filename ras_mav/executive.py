@@ -115,10 +115,10 @@ class _Flight:
             heartbeat.stop()
             self.v.close()
         verdict = None
+        self.topics.outcome(self.streamed, completed, reason)
         if self.stream is not None and self.streamed:
             verdict = _flown_verdict(self.m, self.plan, self.stream, self.topics, self.v)
         ok, reason = concluded(completed, reason, verdict)
-        self.topics.outcome(self.streamed, completed, reason)
         persona = self.tel.identity.persona if self.tel.identity else ""
         states, t0 = self.topics.states, self.v.t0_s
         flight_s = max(0.0, states[-1].t_s - t0) if states and self.stream else 0.0

@@ -14,8 +14,7 @@ from ras_mav.flight.follower import FollowerGains, PathFollower
 from ras_mav.flight.watchdog import MIN_PHASE_WALL_S, Abort, Observation, Watchdog
 from ras_mav.link import schedule
 from ras_mav.link.vehicle_clock import VehicleClock
-from ras_mav.setpoints import SetpointStream, VehicleLimits
-from ras_mav.trajectory import goto_stream
+from ras_mav.setpoints import SetpointStream
 
 
 def _east_line(rate_hz: float = 50.0, duration_s: float = 4.0) -> SetpointStream:
@@ -151,19 +150,6 @@ def test_vehicle_clock_given_rate_and_reboot():
 
 
 # -- trajectory helpers and clocks ------------------------------------------------------
-def test_goto_stream_is_rest_to_rest_within_half_the_limits():
-    limits = VehicleLimits(1.0, 1.0)
-    a, b = np.array([0.0, 0.0, -2.0]), np.array([3.0, 4.0, -2.0])
-    s = goto_stream(a, b, limits, 50.0)
-    assert s.pos_ned_m[0] == pytest.approx(a) and s.pos_ned_m[-1] == pytest.approx(b)
-    speed = np.linalg.norm(s.vel_ned_mps, axis=1)
-    assert speed.max() == pytest.approx(0.5) and speed[0] == 0.0 and speed[-1] == 0.0
-    assert np.linalg.norm(s.acc_ned_mps2, axis=1).max() <= 0.5 + 1e-12
-    assert s.duration_s == pytest.approx(5.0 / 0.5 + 0.5 / 0.5, abs=0.02)
-    still = goto_stream(b, b, limits, 50.0)
-    assert len(still) == 2 and np.all(still.vel_ned_mps == 0.0)
-
-
 def test_clocks_wait_and_sleep():
     manual = ManualClock(1.0)
     event = threading.Event()

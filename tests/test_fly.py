@@ -202,7 +202,7 @@ def test_unreachable_endpoint_is_one_line_and_a_complete_log(tmp_path):
     log_path = tmp_path / "u.mcap"
     r = run_fly(str(mission), "--connect", f"udpout:127.0.0.1:{_free_port()}", "--timeout",
                 "1", "--log", str(log_path))
-    assert r.returncode == 2
+    assert r.returncode == 1  # no vehicle: the flight failed, the input was fine
     assert len(r.stderr.strip().splitlines()) == 1 and "no heartbeat" in r.stderr
     log = open_flight(log_path)
     assert not log.truncated and log.mission_text

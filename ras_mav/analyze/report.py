@@ -19,6 +19,9 @@ from ras_mav.analyze import spec as spec_check
 from ras_mav.mission import Mission
 from ras_mav.record import FlightLog
 
+# The terminal timeline: every phase, mode and arming change, failsafe and vehicle message.
+TIMELINE_KINDS = ("phase", "mode", "arming", "failsafe", "statustext")
+
 
 @dataclass
 class FlightReport:
@@ -207,10 +210,12 @@ def markdown(report: FlightReport, baseline: list[dict[str, Any]] | None = None)
         for c in r.link.commands)
     if cmds:
         lines.append(f"Commands: {cmds}")
-    shown = [e for e in r.events if e.kind != "log"][:12]
+    shown = [e for e in r.events if e.kind in TIMELINE_KINDS]
     if shown:
+        rest = len(r.events) - len(shown)
+        more = f" (and {rest} log lines: --json or the HTML report has them)" if rest else ""
         lines += ["", "Timeline: " + "; ".join(f"{e.t_s:.2f} s {e.kind} {e.text}"
-                                              for e in shown)]
+                                              for e in shown) + more]
     if baseline:
         lines += ["", "| metric | this | baseline | diff |", "|---|---|---|---|"]
         for row in baseline:

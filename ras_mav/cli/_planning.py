@@ -7,6 +7,8 @@ import argparse
 import dataclasses
 from typing import Any
 
+import numpy as np
+
 from ras_mav.cli._common import SEED, number, parse_floats, parse_param
 from ras_mav.errors import MissionError, UsageError
 from ras_mav.mission import Mission, make_planner_params
@@ -71,3 +73,25 @@ def planning_choice(args: argparse.Namespace, mission: Mission) -> PlanningChoic
         if reason:
             raise UsageError("--start", "a start in the domain and outside every box", reason)
     return PlanningChoice(name, params, args.seed, x0)
+
+
+PLAN_START = "plan"  # `--start plan`: the plan's own x0 is meant
+
+
+def mission_for_plan_start(start: str | None, mission: Mission, plan_x0: Any,
+                           source: str) -> Mission:
+    """The mission a plan file is checked against: as written without --start; with
+    `--start X,VX,Y,VY` (which must be the plan's x0) or `--start plan` (the plan's own x0),
+    the mission's geometry from that start. Anything else raises UsageError."""
+    if start is None:
+        return mission
+    x0 = np.asarray(plan_x0, float)
+    if start != PLAN_START:
+        given = parse_floats("--start", start, 4, "x, vx, y, vy or 'plan'")
+        if float(np.max(np.abs(given - x0))) > 1e-6:
+            raise UsageError("--start", f"the start {source} was made for ({x0.tolist()}), "
+                             "or 'plan'", given.tolist())
+    reason = start_problem(mission.problem.with_start(x0))
+    if reason:
+        raise UsageError("--start", "a start in the domain and outside every box", reason)
+    return dataclasses.replace(mission, problem=mission.problem.with_start(x0))

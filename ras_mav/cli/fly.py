@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from ras_mav import fileio
 from ras_mav.cli._common import hard_deadline, in_range, print_json
-from ras_mav.cli._planning import add_planning_options, planning_choice
+from ras_mav.cli._planning import add_planning_options, mission_for_plan_start, planning_choice
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
 def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
     src = args.source
     if src.endswith(".json"):
-        for opt in ("planner", "seed", "start", "max_iterations"):
+        for opt in ("planner", "seed", "max_iterations"):
             if getattr(args, opt) is not None:
                 raise UsageError(f"--{opt.replace('_', '-')}", "a mission to plan (not a plan)",
                                  src)
@@ -121,6 +121,7 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
             raise UsageError("--mission", "the mission file that PLAN was made for", "nothing")
         mission = load_mission(args.mission)
         plan = Plan.read(src)
+        mission = mission_for_plan_start(args.start, mission, plan.x0, src)
         check_plan_for_mission(mission, plan, src)
         v = verify(mission.problem, plan)
         if not v.ok:

@@ -6,6 +6,7 @@ import argparse
 import time
 
 from ras_mav.cli._common import TIME_LIMIT_S, print_json
+from ras_mav.cli._planning import mission_for_plan_start
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.mission import load_mission
 from ras_mav.plan import Plan
@@ -25,6 +26,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-limit", type=TIME_LIMIT_S, default=DEFAULT_TIME_LIMIT_S,
                    metavar="S", help=f"stop checking after S seconds, exit 1 (default "
                    f"{DEFAULT_TIME_LIMIT_S:g})")
+    p.add_argument("--start", metavar="X,VX,Y,VY|plan",
+                   help="check a plan made for another start (`plan --start`): the plan's "
+                   "x0 as given, or 'plan' for the plan's own x0; the mission's geometry "
+                   "otherwise (without it a plan whose x0 is not the mission's is refused)")
     p.add_argument("--json", action="store_true", help="print the verdict as JSON")
     p.set_defaults(run=run)
 
@@ -32,6 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     plan = Plan.read(args.plan)
+    mission = mission_for_plan_start(args.start, mission, plan.x0, args.plan)
     check_plan_for_mission(mission, plan, args.plan)
     verdict = verify(mission.problem, plan, deadline=time.monotonic() + args.time_limit)
     if args.json:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ras_mav.errors import LinkError
+from ras_mav.errors import NoVehicleError
 from ras_mav.link import _protocol as protocol
 from ras_mav.link.transport import Link, MavFrame
 from ras_mav.link.vehicle_clock import VehicleClock
@@ -128,7 +128,8 @@ class Telemetry:
 
     def wait_heartbeat(self, timeout_s: float) -> Identity:
         if not self.wait(lambda t: t.identity is not None, timeout_s):
-            raise LinkError(f"{self.link.url}: no heartbeat from a vehicle within {timeout_s:g} s")
+            raise NoVehicleError(f"{self.link.url}: no heartbeat from a vehicle within "
+                                 f"{timeout_s:g} s")
         assert self.identity is not None
         return self.identity
 
