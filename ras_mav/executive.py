@@ -15,11 +15,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
-
 from ras_mav.flight.follower import PathFollower
 from ras_mav.flight.result import FlightResult, concluded
 from ras_mav.flight.topics import FlightTopics, progress_line
+from ras_mav.flight.transit_phase import arming_mode, planned_stream, replanned_if_drifted
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.verdict import judge_flight
 from ras_mav.flight.watchdog import Abort
@@ -32,8 +31,7 @@ from ras_mav.plan import Plan
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
 from ras_mav.setpoints import SetpointStream, VehicleLimits
-from ras_mav.trajectory import transit_stream
-from ras_mav.transit import Transit, plan_transit
+from ras_mav.transit import Transit
 from ras_mav.verify import Verdict
 
 __all__ = ["Abort", "FlightResult", "fly"]
@@ -69,6 +67,22 @@ def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopi
     if verdict is not None:
         topics.flown_verdict(verdict)
     return verdict
+
+
+def _conclude(f: _Flight, completed: bool, reason: str, interrupted: bool) -> FlightResult:
+    """After the flight: the outcome and the flown verdict recorded (a flight that never
+    streamed is "not flown" and gets no verdict), and the FlightResult."""
+    f.topics.outcome(f.streamed, completed, reason)
+    verdict = None
+    if f.stream is not None and f.streamed:
+        verdict = _flown_verdict(f.m, f.plan, f.stream, f.topics, f.v)
+    ok, reason = concluded(completed, reason, verdict)
+    persona = f.tel.identity.persona if f.tel.identity else ""
+    states, t0 = f.topics.states, f.v.t0_s
+    flight_s = max(0.0, states[-1].t_s - t0) if states and f.stream else 0.0
+    return FlightResult(ok, completed, reason, verdict, f.stream, persona,
+                        f.v.watchdog.max_track_error_m, f.off.skipped,
+                        list(f.off.send_mono_ns), flight_s, interrupted, flown=f.streamed)
 
 
 class _Flight:
@@ -114,18 +128,7 @@ class _Flight:
         finally:
             heartbeat.stop()
             self.v.close()
-        verdict = None
-        self.topics.outcome(self.streamed, completed, reason)
-        if self.stream is not None and self.streamed:
-            verdict = _flown_verdict(self.m, self.plan, self.stream, self.topics, self.v)
-        ok, reason = concluded(completed, reason, verdict)
-        persona = self.tel.identity.persona if self.tel.identity else ""
-        states, t0 = self.topics.states, self.v.t0_s
-        flight_s = max(0.0, states[-1].t_s - t0) if states and self.stream else 0.0
-        return FlightResult(ok, completed, reason, verdict, self.stream, persona,
-                            self.v.watchdog.max_track_error_m, self.off.skipped,
-                            list(self.off.send_mono_ns), flight_s, interrupted,
-                            flown=self.streamed)
+        return _conclude(self, completed, reason, interrupted)
 
     # -- the phases ----------------------------------------------------------------------
     def _connect(self) -> None:
@@ -144,30 +147,13 @@ class _Flight:
             raise Abort("preflight: the vehicle reports unhealthy sensors (SYS_STATUS)")
         self.action.request_home_position()
         self.limits = self.v.limits() or DEFAULT_LIMITS
-        self.transit = self._plan_transit(self.v.state("preflight"))
-        self.stream = transit_stream(self.transit, self.plan, self.m.frame, self.limits,
-                                     self.m.flight.headroom)
-        self.topics.stream(self.stream.to_dict())
-        for note in self.stream.notes:
-            self.topics.say(note, schemas.WARNING)
-
-    def _plan_transit(self, st: VehicleState) -> Transit:
-        """The verified transit from the point below the vehicle (takeoff is straight up)
-        to the plan's start, or Abort before arming with the reason."""
-        x_from = np.zeros(4)
-        x_from[[0, 2]] = self.m.frame.from_ned(st.pos_ned_m)
-        transit = plan_transit(self.m, x_from, self.plan.x0)
-        if isinstance(transit, str):
-            raise Abort(f"no safe transit to the plan's start: {transit}")
-        self.topics.transit(transit)
-        return transit
+        self.transit, self.stream = planned_stream(self.m, self.plan,
+                                                   self.v.state("preflight"), self.limits,
+                                                   self.topics)
 
     def _arm(self) -> None:
-        """Arm from a mode that allows it: ArduPilot arms in GUIDED, the mode it flies in;
-        PX4 refuses in LAND and RTL (a landed vehicle sits in LAND), so it goes to Hold."""
-        modes = self.tel.modes
-        want = "GUIDED" if modes.offboard == "GUIDED" else modes.hold
-        was = self.tel.mode
+        """Arm from a mode that allows it (a landed PX4 sits in LAND, which does not)."""
+        want, was = arming_mode(self.tel.modes), self.tel.mode
         if was != want:
             r = self.action.set_mode(want)
             if not r.ok:
@@ -198,6 +184,10 @@ class _Flight:
 
     def _transit(self) -> None:
         """Stream from the transit's first setpoint; the plan's start is stream time 0."""
+        again = replanned_if_drifted(self.m, self.plan, self.v.state("transit"),
+                                     self._compiled(), self.limits, self.topics)
+        if again is not None:
+            self.transit, self.stream = again
         stream = self._compiled()
         lead_s = -float(stream.t_s[0])
         self._enter("transit", f"{lead_s:.2f} s to the plan's start")

@@ -205,3 +205,24 @@ def test_a_vehicle_that_refuses_to_arm_is_not_flown(tmp_path):
     assert a.returncode == 1, a.stdout + a.stderr
     assert a.stdout.startswith("not flown: vehicle refused to arm")
     assert "HELD" not in a.stdout and "SATISFIED" not in a.stdout
+
+
+def test_verify_takes_the_start_a_plan_was_made_for(tmp_path):
+    """A plan made with `plan --start` fails `verify` against its mission (exit 2, x0)
+    unless --start says which start is meant: the same state, or 'plan'."""
+    out = tmp_path / "p"
+    assert run_cli("plan", str(FRAMED), "--start", "0.5,0.2,0.5,0.0", "--out", str(out),
+                   "--no-figures", cwd=ROOT).returncode == 0
+    plan = str(out / "plan.json")
+    plain = run_cli("verify", plan, "--mission", str(FRAMED), cwd=ROOT)
+    assert plain.returncode == 2 and "x0" in plain.stderr
+    for start in ("0.5,0.2,0.5,0.0", "plan"):
+        r = run_cli("verify", plan, "--mission", str(FRAMED), "--start", start, cwd=ROOT)
+        assert r.returncode == 0 and "VERIFIED" in r.stdout, r.stdout + r.stderr
+    other = run_cli("verify", plan, "--mission", str(FRAMED), "--start", "0.5,0,0.5,0",
+                    cwd=ROOT)
+    assert other.returncode == 2 and len(other.stderr.strip().splitlines()) == 1
+    assert "--start: expected the start" in other.stderr
+    boxed = run_cli("verify", plan, "--mission", str(FRAMED), "--start", "1.5,0,1.5,0",
+                    cwd=ROOT)
+    assert boxed.returncode == 2

@@ -73,3 +73,12 @@ def test_joined_stream_has_the_plan_from_time_zero(framed):
     at0 = [np.interp(0.0, s.t_s, s.pos_ned_m[:, i]) for i in range(3)]
     assert at0 == pytest.approx(framed.frame.to_ned(plan.x0[[0, 2]]), abs=1e-4)
     assert s.duration_s == pytest.approx(plan.duration_s * s.stretch, abs=1.0 / s.rate_hz)
+
+
+def test_transit_from_a_moving_hover_state(framed):
+    """Re-planned in the air (takeoff drift): from the measured state with its velocity."""
+    x_from = np.array([4.4, -0.2, 4.5, 0.1])
+    t = plan_transit(framed, x_from, framed.problem.x0)
+    assert not isinstance(t, str), t
+    assert np.allclose(t.plan.states[0], x_from) and np.allclose(t.plan.states[-1],
+                                                                  framed.problem.x0, atol=1e-6)

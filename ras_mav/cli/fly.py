@@ -277,6 +277,8 @@ def _report(result: FlightResult, log: Path, as_json: bool, log_problem: str | N
         print(f"  flown verdict: {ok if result.verdict.ok else 'FAILED'}")
         for line in result.verdict.summary_lines():
             print("  " + line)
+    elif result.flown:
+        print("  flown verdict: none (too little track from the plan's start to judge)")
     if log_problem is not None:
         print(f"  log incomplete: {log_problem} ({log})")
     else:
