@@ -12,6 +12,7 @@ offboard, telemetry, heartbeat) encode every message ras-mav sends.
 from __future__ import annotations
 
 import contextlib
+import socket
 import threading
 from collections.abc import Callable
 from contextlib import AbstractContextManager
@@ -261,6 +262,10 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = protocol.GCS_SYSID,
         host, _, port = url.split(":", 1)[1].rpartition(":")
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
             raise LinkError(f"{url}: expected HOST:PORT with a port in 1-65535")
+        try:  # a host that does not resolve is a bad URL (2), not a silent vehicle (1)
+            socket.getaddrinfo(host, int(port))
+        except (OSError, UnicodeError) as exc:
+            raise LinkError(f"{url}: cannot resolve host {host!r} ({_reason(exc)})") from None
     try:
         conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid,
                                           autoreconnect=False, retries=0)
