@@ -82,3 +82,25 @@ def test_transit_from_a_moving_hover_state(framed):
     assert not isinstance(t, str), t
     assert np.allclose(t.plan.states[0], x_from) and np.allclose(t.plan.states[-1],
                                                                   framed.problem.x0, atol=1e-6)
+
+
+def test_flown_avoid_covers_the_airborne_time_before_the_plan(framed):
+    """A track that crosses box 0 before the plan's start (t < 0, armed) fails avoid there;
+    reach and stay are judged from t = 0 on; the violation's state is an airborne sample."""
+    from ras_mav.flight.verdict import FlownWindow, flown_verdict
+
+    t = np.linspace(-4.0, 3.0, 701)
+    x = np.where(t < 0, 1.5 + 0.0 * t, 4.5)  # in box 0 (1..2 x 1..2) before 0, then target
+    y = np.where(t < 0, 1.5 + 0.0 * t, 4.5)
+    pos = framed.frame.to_ned(np.column_stack([x, y]))
+    vel = np.zeros_like(pos)
+    mission_only = flown_verdict(framed, t, pos, vel, FlownWindow(0.0, 3.0, 0.1))
+    assert mission_only.verdict.checks["avoid_samples"].ok  # the old window: blind to it
+    judged = flown_verdict(framed, t, pos, vel, FlownWindow(0.0, 3.0, 0.1, -4.0, 3.0))
+    c = judged.verdict.checks["avoid_samples"]
+    assert not c.ok and c.first_time_s == pytest.approx(-4.0)
+    assert judged.verdict.checks["reach"].ok and judged.verdict.checks["stay"].ok
+    on = judged.for_check("avoid_samples")
+    assert on.samples[c.first_step][[0, 2]] == pytest.approx([1.5, 1.5])
+    assert judged.verdict.min_clearance == 0.0
+    assert FlownWindow.from_extra(judged.verdict.extra) == FlownWindow(0.0, 3.0, 0.1, -4.0, 3.0)

@@ -227,7 +227,6 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
     judged = flown.flown_verdict(mission, track.t_s, track.pos_ned_m, track.vel_ned_mps,
                                  window)
     verdict, samples, sample_t = judged.verdict, judged.samples, judged.sample_t_s
-    pos, vel = judged.pos_ned_m, judged.vel_ned_mps
     # Per-box clearance on every telemetry sample in the window (the whole airborne span
     # when the log has one: the transit and the landing too), plus the tau samples.
     lo_v = window.air_from_vehicle_s if window.air_from_vehicle_s is not None \
@@ -252,13 +251,14 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
                                   float(dt[d <= 0].sum())))
     fv = verdict.first_violation
     fv_state = None
-    if fv is not None and fv.first_step is not None and fv.first_step < len(samples):
+    on = judged.for_check(fv.name) if fv is not None else judged  # avoid: airborne samples
+    if fv is not None and fv.first_step is not None and fv.first_step < len(on.samples):
         k = fv.first_step
-        fv.first_time_s = float(sample_t[k])
-        x = samples[k]
-        fv_state = {"check": fv.name, "step": k, "t_s": float(sample_t[k]),
-                    "x": [float(v) for v in x], "pos_ned_m": [float(v) for v in pos[k]],
-                    "vel_ned_mps": [float(v) for v in vel[k]]}
+        fv.first_time_s = float(on.sample_t_s[k])
+        x = on.samples[k]
+        fv_state = {"check": fv.name, "step": k, "t_s": float(on.sample_t_s[k]),
+                    "x": [float(v) for v in x], "pos_ned_m": [float(v) for v in on.pos_ned_m[k]],
+                    "vel_ned_mps": [float(v) for v in on.vel_ned_mps[k]]}
     if log.truncated:
         notes.append("log truncated: the track ends where the recovered data ends")
     return SpecResult(verdict, samples, sample_t, step_v, boxes, fv_state, notes)

@@ -87,6 +87,11 @@ class FlownCheck:
     sample_t_s: np.ndarray  # (N+1,) stream time of each sample
     pos_ned_m: np.ndarray  # (N+1, 3) the resampled track
     vel_ned_mps: np.ndarray  # (N+1, 3)
+    air: FlownCheck | None = None  # the same over the airborne span (avoid's samples)
+
+    def for_check(self, name: str) -> FlownCheck:
+        """The samples check `name` was judged on (its first_step indexes them)."""
+        return self.air if self.air is not None and name in AIRBORNE_CHECKS else self
 
 
 def interp_track(t_s: np.ndarray, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray,
@@ -113,20 +118,22 @@ def flown_verdict(mission: Mission, t_s: np.ndarray, pos_ned_m: np.ndarray,
             c.first_time_s = float(sample_t[c.first_step])
     verdict.extra.update({"samples": len(sample_t), "rest_tol": FLOWN_REST_TOL,
                           "bound_tol": FLOWN_BOUND_TOL, **window.to_extra()})
-    _avoid_airborne(mission, verdict, t_s, pos_ned_m, vel_ned_mps, window)
-    return FlownCheck(verdict, samples, sample_t, pos, vel)
+    air = _avoid_airborne(mission, verdict, t_s, pos_ned_m, vel_ned_mps, window)
+    return FlownCheck(verdict, samples, sample_t, pos, vel, air)
 
 
 def _avoid_airborne(mission: Mission, verdict: Verdict, t_s: np.ndarray,
                     pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray, window: FlownWindow
-                    ) -> None:
-    """Replace the avoid checks by the same checks over the whole airborne span."""
+                    ) -> FlownCheck | None:
+    """Replace the avoid checks by the same checks over the whole airborne span; the
+    airborne samples they were judged on (None: the window has no airborne span)."""
     air_t = window.air_times_s()
     if air_t is None or len(air_t) < 2:
-        return
+        return None
     pos, vel = interp_track(t_s, pos_ned_m, vel_ned_mps, window.t0_vehicle_s + air_t)
-    air = check_trajectory(mission.problem, ned_track_to_field(mission.frame, pos, vel), None,
-                           window.step_s, bound_tol=FLOWN_BOUND_TOL)
+    field = ned_track_to_field(mission.frame, pos, vel)
+    air = check_trajectory(mission.problem, field, None, window.step_s,
+                           bound_tol=FLOWN_BOUND_TOL)
     for name in AIRBORNE_CHECKS:
         c = air.checks[name]
         if c.first_step is not None and c.first_step < len(air_t):
@@ -137,6 +144,7 @@ def _avoid_airborne(mission: Mission, verdict: Verdict, t_s: np.ndarray,
     verdict.min_clearance_samples = min(verdict.min_clearance_samples,
                                         air.min_clearance_samples)
     verdict.extra["air_samples"] = len(air_t)
+    return FlownCheck(air, field, air_t, pos, vel)
 
 
 def airborne_span(t_s: np.ndarray, armed: np.ndarray) -> tuple[float, float] | None:
