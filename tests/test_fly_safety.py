@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from ras_mav.analyze.truth import airborne_truth_clearance, read_truth
+from ras_mav.campaign.truth import airborne_clearance, read_truth
 from ras_mav.link import _protocol as protocol
 from ras_mav.mission import load_mission
 from ras_mav.record import open_flight
@@ -74,7 +74,7 @@ def test_transit_from_the_target_is_planned_and_judged_then_the_landed_vehicle_f
     assert r.returncode == 0, r.stdout + r.stderr
     assert "transit: " in r.stdout and "verified" in r.stdout
     assert "flown verdict: SATISFIED" in r.stdout and "(airborne, from t = -" in r.stdout
-    truth = airborne_truth_clearance(mission, sitl_in_target.truth)
+    truth = airborne_clearance(sitl_in_target.truth, mission)
     assert truth.samples > 500 and truth.inside == 0, truth.inside_per_box
     assert truth.min_clearance > 0.05
     xy = truth.xy  # the truth really flew the transit: from the target to the start
@@ -120,13 +120,14 @@ def test_velocity_start_gets_a_lead_in_checked_on_the_truth(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     flown = next(c for c in open_flight(log).checks if c.get("kind") == "flown")
     stretch = json.loads(open_flight(log).attachments["setpoints.json"])["stretch"]
-    t = read_truth(s.truth)
+    t = read_truth(s.truth)  # [t_s, n, e, vn, ve, armed]
     t0 = flown["t0_vehicle_s"]  # vehicle time of the plan's start (the SITL's clock)
-    at = {k: float(np.interp(t0, t["t_s"], t[k])) for k in ("n", "e", "vn", "ve")}
+    at = {k: float(np.interp(t0, t[:, 0], t[:, i])) for i, k in enumerate("n e vn ve".split(),
+                                                                            start=1)}
     # paper-framed: x east, y north; the plan starts at (0.5, 0.5) with v = (0.3, 0.3)
     assert abs(at["e"] - 0.5) < 0.1 and abs(at["n"] - 0.5) < 0.1, at
     assert abs(at["ve"] - 0.3 / stretch) < 0.08 and abs(at["vn"] - 0.3 / stretch) < 0.08, at
-    clear = airborne_truth_clearance(load_mission(FRAMED), s.truth)
+    clear = airborne_clearance(s.truth, load_mission(FRAMED))
     assert clear.inside == 0 and clear.min_clearance > 0.05
 
 

@@ -57,3 +57,30 @@ def judge_truth(path: Path, mission: Mission) -> TruthSummary:
     x, y = xy[-1]
     depth = min(x - tb.x_lo, tb.x_hi - x, y - tb.y_lo, tb.y_hi - y)
     return TruthSummary(len(truth), clear * m, reached, stayed, float(depth) * m)
+
+
+@dataclass(frozen=True)
+class AirborneClearance:
+    """The armed (airborne) part of a truth CSV against the mission's unsafe boxes."""
+
+    samples: int  # armed truth rows
+    duration_s: float  # vehicle time from the first to the last of them
+    inside: int  # rows inside any unsafe box
+    inside_per_box: dict[int, int]
+    min_clearance: float  # field units, smallest distance to any box (0 inside)
+    xy: np.ndarray  # (samples, 2) field positions
+
+
+def airborne_clearance(path: Path, mission: Mission) -> AirborneClearance:
+    """Every armed truth sample (takeoff to disarm: transit and landing included) against
+    every box, in field units (the SITL's truth at 50 Hz, not telemetry)."""
+    truth = read_truth(path)
+    air = truth[truth[:, 5] > 0]
+    xy = mission.frame.from_ned(air[:, 1:3])
+    if not len(xy) or not mission.problem.unsafe:
+        return AirborneClearance(len(xy), 0.0, 0, {}, math.inf, xy)
+    d = np.vstack([b.distances(xy) for b in mission.problem.unsafe])
+    inside = d <= 0.0
+    per_box = {i: int(n) for i, n in enumerate(inside.sum(axis=1)) if n}
+    return AirborneClearance(len(xy), float(air[-1, 0] - air[0, 0]),
+                             int(inside.any(axis=0).sum()), per_box, float(d.min()), xy)
