@@ -111,6 +111,7 @@ def plan_transit(mission: Mission, x_from: np.ndarray, x_start: np.ndarray
     inputs = np.vstack([head.inputs, dock_inputs(head.states[-1], x_start, n, dyn.tau_s)])
     states = simulate(dyn.tau_s, x_from, inputs)
     verdict = check_trajectory(prob, states, inputs, dyn.tau_s)
+    verdict.checks = {c: verdict.checks[c] for c in TRANSIT_CHECKS}  # no reach/stay here
     bad = [verdict.checks[c] for c in TRANSIT_CHECKS if c in verdict.required
            and not verdict.checks[c].ok]
     if bad:

@@ -25,7 +25,8 @@ def framed():
 def test_transit_from_the_target_avoids_every_box_and_ends_on_the_start(framed):
     t = plan_transit(framed, np.array([4.5, 0.0, 4.5, 0.0]), framed.problem.x0)
     assert not isinstance(t, str), t
-    assert t.verdict.checks["avoid_between"].ok and t.verdict.checks["avoid_samples"].ok
+    assert t.verdict.ok and set(t.verdict.checks) == {"domain", "avoid_samples",
+                                                      "avoid_between", "u_bound", "v_bound"}
     assert t.verdict.min_clearance >= framed.problem.margin - 1e-6
     assert np.allclose(t.plan.states[-1], framed.problem.x0, atol=1e-6)
     assert np.allclose(simulate(t.plan.tau_s, t.plan.x0, t.plan.inputs), t.plan.states)
