@@ -57,7 +57,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "flight.disturbances.noise_vel_mps": (0.0, 100.0, "m/s"),
     "flight.disturbances.lag_s": (0.0, 10.0, "s"),
 }
-MAX_BOXES = 200  # [[unsafe]] tables; the planners' cost grows with it
+MAX_BOXES = 5000  # [[unsafe]] tables: large fields (issue 14) have 1000; planning time is capped
 MAX_SEED = 2**63 - 1
 DEFAULT_TIME_LIMIT_S = 60.0  # planning stops (TIMEOUT) after this unless [planner] says
 
