@@ -227,3 +227,28 @@ def test_verify_takes_the_start_a_plan_was_made_for(tmp_path):
     boxed = run_cli("verify", plan, "--mission", str(FRAMED), "--start", "1.5,0,1.5,0",
                     cwd=ROOT)
     assert boxed.returncode == 2
+
+
+INSIDE = "\n[[unsafe]]\nx = [3.8, 5.0]\ny = [3.8, 5.0]\n"  # box 4 covers the target
+WALLED = ("\n[[unsafe]]\nx = [3.0, 3.4]\ny = [3.6, 5.0]\n\n[[unsafe]]\nx = [3.6, 5.0]\n"
+          "y = [3.0, 3.4]\n\n[[unsafe]]\nx = [3.0, 3.7]\ny = [3.0, 3.7]\n")  # 4-6 wall it off
+
+
+@pytest.mark.parametrize("boxes, reason", [
+    (INSIDE, "infeasible: target inside box 4"),
+    (WALLED, "infeasible: target not reachable: enclosed by boxes 3, 4, 5, 6"),
+], ids=["inside", "walled"])
+def test_impossible_missions_are_answered_with_the_reason(tmp_path, boxes, reason):
+    """`plan` (exit 1, not found) and `fly` (exit 2, before any vehicle is touched) name
+    the geometric reason at once instead of searching until the time limit."""
+    mission = tmp_path / "m.toml"
+    mission.write_text((MISSIONS / "paper.toml").read_text() + boxes)
+    t0 = time.monotonic()
+    p = run_cli("plan", str(mission), "--out", str(tmp_path / "o"), "--no-figures", cwd=ROOT)
+    assert p.returncode == 1 and reason in p.stdout, p.stdout + p.stderr
+    f = run_cli("fly", str(mission), "--sitl", "--speed", "10", "--log",
+                str(tmp_path / "f.mcap"), cwd=ROOT)
+    assert f.returncode == 2 and reason in f.stderr and "sitl: started" not in f.stdout
+    assert len(f.stderr.strip().splitlines()) == 1
+    assert time.monotonic() - t0 < 30  # both answers together, not a planner time-out
+    assert not (tmp_path / "o" / "plan.json").exists()
