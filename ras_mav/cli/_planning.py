@@ -19,7 +19,9 @@ from ras_mav.planning.base import start_problem
 def add_planning_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planner", help=f"planner name: {', '.join(registry.names())}")
     p.add_argument("--seed", type=SEED, help="random seed (default: the mission's)")
-    p.add_argument("--start", metavar="X,VX,Y,VY", help="start state, overrides the mission's")
+    p.add_argument("--start", metavar="X,VX,Y,VY", help="start state, overrides the mission's "
+                   "(fly with a plan file: the start the plan was made for, or 'plan' for "
+                   "its own x0)")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="planner parameter, repeatable (e.g. --param goal_bias=0.1)")
     p.add_argument("--max-iterations", type=number(1, 1_000_000, integer=True),
