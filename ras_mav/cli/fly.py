@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 from ras_mav import fileio
 from ras_mav.cli._common import add_target_system, hard_deadline, in_range, print_json
-from ras_mav.cli._planning import add_planning_options, planning_choice
+from ras_mav.cli._planning import add_planning_options, mission_for_plan_start, planning_choice
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
 def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
     src = args.source
     if src.endswith(".json"):
-        for opt in ("planner", "seed", "start", "max_iterations"):
+        for opt in ("planner", "seed", "max_iterations"):
             if getattr(args, opt) is not None:
                 raise UsageError(f"--{opt.replace('_', '-')}", "a mission to plan (not a plan)",
                                  src)
@@ -130,6 +130,7 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
             raise UsageError("--mission", "the mission file that PLAN was made for", "nothing")
         mission = load_mission(args.mission)
         plan = Plan.read(src)
+        mission = mission_for_plan_start(args.start, mission, plan.x0, src)
         check_plan_for_mission(mission, plan, src)
         v = verify(mission.problem, plan)
         if not v.ok:
@@ -165,8 +166,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
 
     def progress(line: str) -> None:
         if line.startswith("["):
-            if tty:
-                sys.stderr.write("\r" + line[:110])
+            if tty:  # overwrite the whole last line: no tail of a longer one stays
+                sys.stderr.write("\r" + line[:110].ljust(110))
                 sys.stderr.flush()
         else:
             if tty:
@@ -297,15 +298,23 @@ def _report(result: FlightResult, log: Path, as_json: bool, log_problem: str | N
         print_json({**result.to_dict(), "log": str(log), "log_ok": log_problem is None,
                     "log_error": log_problem})
         return
-    print(f"flight: {'completed' if result.completed else 'ABORTED'}: {result.reason}")
-    if result.stream is not None:
-        print(f"  {len(result.stream)} setpoints at {result.stream.rate_hz:g} Hz, stretch "
+    if not result.flown:
+        print(f"not flown: {result.reason}")
+        print(f"  flown verdict: not flown ({result.sent_setpoints} stream setpoints sent)")
+    else:
+        print(f"flight: {'completed' if result.completed else 'ABORTED'}: {result.reason}")
+    if result.flown and result.stream is not None:
+        print(f"  {result.sent_setpoints} of {len(result.stream)} setpoints sent at "
+              f"{result.stream.rate_hz:g} Hz (transit included), stretch "
               f"{result.stream.stretch:g}, skipped {result.skipped_setpoints}, max tracking "
               f"error {result.max_track_error_m:.3f} m")
-    if result.verdict is not None:
-        print(f"  flown verdict: {'SATISFIED' if result.verdict.ok else 'FAILED'}")
+    if result.flown and result.verdict is not None:
+        ok = "SATISFIED" if result.completed else "not satisfied (the flight did not complete)"
+        print(f"  flown verdict: {ok if result.verdict.ok else 'FAILED'}")
         for line in result.verdict.summary_lines():
             print("  " + line)
+    elif result.flown:
+        print("  flown verdict: none (too little track from the plan's start to judge)")
     if result.foreign_frames:
         print(f"  link: {sum(result.foreign_frames.values())} frames from other systems "
               "ignored (" + ", ".join(f"system {s}: {n}" for s, n in
