@@ -4,7 +4,10 @@
 
 The vehicle is told to send to :V (e.g. `ras-mav sitl --target 127.0.0.1:V`); the relay
 forwards what it gets to the ground address G from its ground-side socket, and what the
-ground sends back (to that socket) to the last vehicle address it heard from. Each
+ground sends back (to that socket) to the vehicle it locked onto: the address of the first
+autopilot HEARTBEAT (of `target_system`, if given), followed when that system heartbeats
+from a new address. Datagrams from any other address still go down to the ground (which
+makes its own lock) and are counted as `foreign`; the ground's never reach them. Each
 direction has its own seeded faults: random loss, bursts of loss (a two-state Gilbert-Elliott
 channel in time: bursts start at a mean rate and last an exponentially distributed time),
 duplication, reordering, delay with jitter, and full outages of given length.
@@ -24,10 +27,13 @@ import select
 import socket
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
+from ras_mav.errors import UsageError
+from ras_mav.link import _protocol as protocol
+from ras_mav.link.lock import is_autopilot
 from ras_mav.link.lockstep import is_control
 
 UP = "ground_to_vehicle"
@@ -71,6 +77,7 @@ class Counters:
     reordered: int = 0
     dropped_no_peer: int = 0  # ground sent before the vehicle was heard from
     lockstep_passed: int = 0  # lockstep grants / markers forwarded untouched
+    foreign: int = 0  # from an address that is not the locked vehicle's (after the lock)
 
 
 @dataclass
@@ -136,8 +143,11 @@ class Relay:
     """Start with `start()`; `vehicle_port` is where the vehicle must send."""
 
     def __init__(self, ground: tuple[str, int], up: Faults = Faults(), down: Faults = Faults(),
-                 seed: int = 0, vehicle_port: int = 0, host: str = "127.0.0.1") -> None:
+                 seed: int = 0, vehicle_port: int = 0, host: str = "127.0.0.1",
+                 target_system: int | None = None) -> None:
         self.ground = ground
+        self.target_system = target_system
+        self.vehicle_sysid: int | None = None  # the system the relay locked onto
         self.stats = RelayStats()
         self._up = _Channel(up, seed * 2 + 1, self.stats.up)
         self._down = _Channel(down, seed * 2 + 2, self.stats.down)
@@ -186,7 +196,8 @@ class Relay:
 
     def stats_json(self) -> str:
         return json.dumps({"relay": self.stats.to_dict(), "ground": list(self.ground),
-                           "vehicle_port": self.vehicle_port})
+                           "vehicle_port": self.vehicle_port,
+                           "vehicle_sysid": self.vehicle_sysid})
 
     def _run(self) -> None:
         socks = [self._vs, self._gs]
@@ -211,8 +222,10 @@ class Relay:
                 t_rel = time.monotonic() - self._t0
                 control = is_control(data)
                 if sock is self._vs:
-                    self._vehicle = addr
+                    self._lock(data, addr)
                     if control:
+                        if self._vehicle is None:  # the lockstep's first marker, before a
+                            self._vehicle = addr  # heartbeat made it through the faults
                         self.stats.down.received += 1
                         self.stats.down.lockstep_passed += 1
                         self._push([(0.0, data)], self._gs, self.ground, self.stats.down)
@@ -230,12 +243,38 @@ class Relay:
                     self._push(self._up.decide(data, t_rel), self._vs, self._vehicle,
                                self.stats.up)
 
+    def _lock(self, data: bytes, addr: tuple[str, int]) -> None:
+        """Lock onto (or follow) the vehicle from this datagram's autopilot heartbeats;
+        count it as foreign if it comes from another address once locked."""
+        if addr == self._vehicle:
+            return
+        for sysid in _autopilot_heartbeats(data):
+            if self.vehicle_sysid is None and self.target_system in (None, sysid):
+                self.vehicle_sysid = sysid
+            if sysid == self.vehicle_sysid:
+                self._vehicle = addr
+                return
+        if self._vehicle is not None:
+            self.stats.down.foreign += 1
+
     def _push(self, sends, sock, addr, counters: Counters) -> None:
         now = time.monotonic()
         for delay, data in sends:
             self._n += 1
             counters.forwarded += 1
             heapq.heappush(self._queue, (now + delay, self._n, sock, data, addr))
+
+
+def _autopilot_heartbeats(data: bytes) -> list[int]:
+    """System ids of the autopilot HEARTBEATs in one datagram (CRC-checked)."""
+    parser = protocol.MAVLINK.MAVLink(None)
+    parser.robust_parsing = True
+    try:
+        msgs = parser.parse_buffer(data) or []
+    except Exception:  # noqa: BLE001 - bytes that do not parse carry no heartbeat
+        return []
+    return [m.get_srcSystem() for m in msgs
+            if m.get_type() == "HEARTBEAT" and is_autopilot(m)]
 
 
 def parse_outage(text: str) -> tuple[float, float]:
@@ -245,3 +284,37 @@ def parse_outage(text: str) -> tuple[float, float]:
     if not all(math.isfinite(v) or v == math.inf for v in value):
         raise ValueError(text)
     return value
+
+
+_FAULT_KEYS = {f.name for f in fields(Faults)}
+
+
+def parse_faults(items: list[str]) -> tuple[Faults, Faults]:
+    """`--fault DIR:KEY=VALUE` items (the relay's grammar, also a campaign's `relay` list)
+    as the (up, down) faults; UsageError naming --fault for a bad item."""
+    values: dict[str, dict[str, object]] = {"up": {}, "down": {}}
+    for item in items:
+        direction, _, rest = item.partition(":")
+        key, _, raw = rest.partition("=")
+        if direction not in ("up", "down", "both") or not raw:
+            raise UsageError("--fault", "DIR:KEY=VALUE with DIR up, down or both", item)
+        key = "outages" if key == "outage" else key
+        if key not in _FAULT_KEYS:
+            keys = sorted(_FAULT_KEYS - {"outages"})
+            raise UsageError("--fault", f"a key among {keys} or outage", key)
+        try:
+            value: object = parse_outage(raw) if key == "outages" else float(raw)
+        except ValueError:
+            what = "START,DURATION seconds" if key == "outages" else "a number"
+            raise UsageError("--fault", f"{key}={what}", raw) from None
+        if key != "outages" and not math.isfinite(value):  # type: ignore[arg-type]
+            raise UsageError("--fault", f"a finite {key}", raw)
+        for d in (("up", "down") if direction == "both" else (direction,)):
+            if key == "outages":
+                values[d]["outages"] = (*values[d].get("outages", ()), value)  # type: ignore
+            else:
+                values[d][key] = value
+    try:
+        return Faults(**values["up"]), Faults(**values["down"])  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise UsageError("--fault", "valid fault values", str(exc)) from None

@@ -9,20 +9,26 @@ frame, so the flight runs as fast as the CPU allows and repeats bit for bit.
 The log is recorded into a temporary file beside `--log` and renamed over it when the
 vehicle first answers: a bad URL or a silent endpoint never touches a previous log (a
 silent endpoint's record is kept only where no log was before), while a ground killed
-mid-flight still leaves its truncated log at the `--log` path.
+mid-flight still leaves its truncated log at the `--log` path. The temporary name is
+`.NAME.ras-mav-PID.XXXXXXXX.part`; a ground killed before its vehicle answered leaves one,
+which a later `fly` to the same log removes once it is older than STALE_TEMP_S and its
+process is gone.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
+import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ras_mav import fileio
-from ras_mav.cli._common import hard_deadline, in_range, print_json
-from ras_mav.cli._planning import add_planning_options, planning_choice
+from ras_mav.cli._common import add_target_system, hard_deadline, in_range, print_json
+from ras_mav.cli._planning import add_planning_options, mission_for_plan_start, planning_choice
 from ras_mav.clock import WALL, Clock
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
@@ -42,6 +48,8 @@ if TYPE_CHECKING:
     from ras_mav.live import LiveView
 
 DEFAULT_MISSION = "missions/paper.toml"
+STALE_TEMP_S = 60.0  # a temporary log older than this whose fly process is gone is removed
+_TEMP_TAG = "ras-mav-"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -81,6 +89,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--foxglove", nargs="?", type=int, const=8765, metavar="PORT",
                    help="serve the flight live to Foxglove (WebSocket, ws://127.0.0.1:PORT, "
                    "default 8765; 0 picks a free port); needs ras-mav[live]")
+    add_target_system(p, "fly")
     add_planning_options(p.add_argument_group("planning (a mission source; as in `plan`)"))
     p.set_defaults(run=run)
 
@@ -126,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
 def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
     src = args.source
     if src.endswith(".json"):
-        for opt in ("planner", "seed", "start", "max_iterations"):
+        for opt in ("planner", "seed", "max_iterations"):
             if getattr(args, opt) is not None:
                 raise UsageError(f"--{opt.replace('_', '-')}", "a mission to plan (not a plan)",
                                  src)
@@ -136,6 +145,7 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
             raise UsageError("--mission", "the mission file that PLAN was made for", "nothing")
         mission = load_mission(args.mission)
         plan = Plan.read(src)
+        mission = mission_for_plan_start(args.start, mission, plan.x0, src)
         check_plan_for_mission(mission, plan, src)
         v = verify(mission.problem, plan)
         if not v.ok:
@@ -171,15 +181,15 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
 
     def progress(line: str) -> None:
         if line.startswith("["):
-            if tty:
-                sys.stderr.write("\r" + line[:110])
+            if tty:  # overwrite the whole last line: no tail of a longer one stays
+                sys.stderr.write("\r" + line[:110].ljust(110))
                 sys.stderr.flush()
         else:
             if tty:
                 sys.stderr.write("\n")
             print(line, flush=True)
 
-    tmp = fileio.new_temp(log, "--log")
+    tmp = _log_temp(log)
     existed = log.exists()
     clock: Clock = LockstepClock() if args.lockstep else WALL
     rec = Recorder(tmp, clock=clock)
@@ -204,7 +214,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
         try:
             wait_for_lock(link, args.timeout)
             result = fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
-                         progress=progress, heartbeat_timeout_s=args.timeout)
+                         progress=progress, heartbeat_timeout_s=args.timeout,
+                         target_system=args.target_system)
             if isinstance(clock, LockstepClock):
                 progress(lockstep_line(clock))
                 rec.metadata("lockstep", lockstep_metadata(clock))
@@ -234,6 +245,32 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
     else:
         when = f"{rec.last_complete_t_s:.2f} s after the log started (wall clock)"
     return result, f"{rec.failure}; last complete data at t = {when}"
+
+
+def _log_temp(log: Path) -> Path:
+    """The log's new temporary file, after removing this log name's stale ones (left by a
+    fly killed before its vehicle answered: older than STALE_TEMP_S, its process gone)."""
+    head = f".{log.name}.{_TEMP_TAG}"
+    for old in log.parent.glob(f"{glob.escape(head)}*.part"):
+        pid = old.name[len(head):].split(".", 1)[0]
+        try:
+            if not pid.isdigit() or _alive(int(pid)) or \
+                    time.time() - old.stat().st_mtime < STALE_TEMP_S:
+                continue
+            old.unlink()
+        except OSError:
+            continue  # gone already, or not ours to remove
+    return fileio.new_temp(log, "--log", tag=f"{_TEMP_TAG}{os.getpid()}.")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
 
 
 def _live_view(port: int | None, rec: Recorder) -> LiveView | None:
@@ -284,15 +321,27 @@ def _report(result: FlightResult, log: Path, as_json: bool, log_problem: str | N
         print_json({**result.to_dict(), "log": str(log), "log_ok": log_problem is None,
                     "log_error": log_problem})
         return
-    print(f"flight: {'completed' if result.completed else 'ABORTED'}: {result.reason}")
-    if result.stream is not None:
-        print(f"  {len(result.stream)} setpoints at {result.stream.rate_hz:g} Hz, stretch "
+    if not result.flown:
+        print(f"not flown: {result.reason}")
+        print(f"  flown verdict: not flown ({result.sent_setpoints} stream setpoints sent)")
+    else:
+        print(f"flight: {'completed' if result.completed else 'ABORTED'}: {result.reason}")
+    if result.flown and result.stream is not None:
+        print(f"  {result.sent_setpoints} of {len(result.stream)} setpoints sent at "
+              f"{result.stream.rate_hz:g} Hz (transit included), stretch "
               f"{result.stream.stretch:g}, skipped {result.skipped_setpoints}, max tracking "
               f"error {result.max_track_error_m:.3f} m")
-    if result.verdict is not None:
-        print(f"  flown verdict: {'SATISFIED' if result.verdict.ok else 'FAILED'}")
+    if result.flown and result.verdict is not None:
+        ok = "SATISFIED" if result.completed else "not satisfied (the flight did not complete)"
+        print(f"  flown verdict: {ok if result.verdict.ok else 'FAILED'}")
         for line in result.verdict.summary_lines():
             print("  " + line)
+    elif result.flown:
+        print("  flown verdict: none (too little track from the plan's start to judge)")
+    if result.foreign_frames:
+        print(f"  link: {sum(result.foreign_frames.values())} frames from other systems "
+              "ignored (" + ", ".join(f"system {s}: {n}" for s, n in
+                                      result.foreign_frames.items()) + ")")
     if log_problem is not None:
         print(f"  log incomplete: {log_problem} ({log})")
     else:

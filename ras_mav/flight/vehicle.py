@@ -26,13 +26,16 @@ from ras_mav.setpoints import SetpointStream, VehicleLimits
 
 class Vehicle:
     """`speed` is the SITL's speed factor if known (else the vehicle clock estimates it);
-    `tick` runs every half second while a phase waits (the operator's progress line)."""
+    `tick` runs every half second while a phase waits (the operator's progress line);
+    `target_system` picks the vehicle when several autopilots share the link (link/lock.py)."""
 
     def __init__(self, link: Link, topics: FlightTopics, speed: float | None,
-                 track_error_max_m: float, tick: Callable[[], None] | None = None) -> None:
+                 track_error_max_m: float, tick: Callable[[], None] | None = None,
+                 target_system: int | None = None) -> None:
         self.link, self.topics = link, topics
         self.tel = Telemetry(link, VehicleClock(speed, link.clock), on_state=topics.state,
-                             on_statustext=topics.statustext)
+                             on_statustext=topics.statustext, target_system=target_system,
+                             on_foreign=topics.foreign)
         self.action = Action(link, self.tel)
         self.off = Offboard(link, self.tel, self.action, on_sent=topics.setpoint)
         self.watchdog = Watchdog(link.clock, self._observe, self.tel.modes.offboard,
@@ -84,7 +87,7 @@ class Vehicle:
 
     def silent(self) -> bool:
         """The link counts as lost (nobody to talk to)."""
-        return self.link.silent_for_s() > self.watchdog.loss_s(self.tel.clock.rate)
+        return self.tel.silent_for_s() > self.watchdog.loss_s(self.tel.clock.rate)
 
     def leave_offboard(self) -> None:
         self.watchdog.in_offboard = False
@@ -122,9 +125,10 @@ class Vehicle:
     def close(self) -> None:
         self.off.stop()
         self.tel.close()
+        self.topics.lock(self.tel.lock.summary())
 
     def _observe(self, track: bool) -> Observation:
         st, err = self.tel.state, None
         if track and st is not None and self.follower is not None:
             err = self.follower.track_error_m(st.t_s - self.t0_s, st.pos_ned_m)
-        return Observation(self.link.silent_for_s(), self.tel.mode, self.tel.clock.rate, err)
+        return Observation(self.tel.silent_for_s(), self.tel.mode, self.tel.clock.rate, err)
