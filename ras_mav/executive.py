@@ -15,14 +15,17 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ras_mav.flight import preflight
 from ras_mav.flight.follower import PathFollower
 from ras_mav.flight.result import FlightResult, concluded
 from ras_mav.flight.topics import FlightTopics, progress_line
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.verdict import judge_flight
 from ras_mav.flight.watchdog import Abort
+from ras_mav.link import _protocol as protocol
 from ras_mav.link.action import ActionResult
 from ras_mav.link.heartbeat import GcsHeartbeat
+from ras_mav.link.params import Params
 from ras_mav.link.telemetry import VehicleState
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
@@ -42,11 +45,15 @@ _BEFORE_STREAM = ("connect", "preflight", "arm", "takeoff", "prime", "goto")
 
 def fly(mission: Mission, plan: Plan, link: Link, recorder: Recorder, *, hold: bool = False,
         speed: float | None = None, progress: Callable[[str], None] | None = None,
-        heartbeat_timeout_s: float = 5.0) -> FlightResult:
+        heartbeat_timeout_s: float = 5.0, failsafe_hold: bool = False,
+        as_gcs: bool = False) -> FlightResult:
     """Fly `plan` for `mission` over `link`, recording to `recorder` (already started).
+    `failsafe_hold` sets PX4's stream-loss failsafe to Hold for the flight; `as_gcs` sends
+    the ground's heartbeat as a GCS (what PX4's data-link-loss failsafe counts).
     Every wait runs on the link's Clock."""
-    return _Flight(mission, plan, link, recorder, hold, speed, progress,
-                   heartbeat_timeout_s).run()
+    flight = _Flight(mission, plan, link, recorder, hold, speed, progress, heartbeat_timeout_s)
+    flight.failsafe_hold, flight.as_gcs = failsafe_hold, as_gcs
+    return flight.run()
 
 
 def _refused(what: str, r: ActionResult) -> Abort:
@@ -90,10 +97,14 @@ class _Flight:
         self.phase = "connect"
         self.limits = DEFAULT_LIMITS
         self.stream: SetpointStream | None = None
+        self.failsafe_hold, self.as_gcs = False, False
+        self.guard = preflight.ParamGuard()
+        self.takeoff_alt_m = mission.frame.alt_m
 
     def run(self) -> FlightResult:
         self.topics.plan_side(self.m, self.plan, self.link.url)
-        heartbeat = GcsHeartbeat(self.link, lambda: self.tel.clock.rate).start()
+        heartbeat = GcsHeartbeat(self.link, lambda: self.tel.clock.rate,
+                                 as_gcs=self.as_gcs).start()
         interrupted, completed, reason = False, False, ""
         try:
             try:
@@ -114,6 +125,8 @@ class _Flight:
                     reason = f"flew the plan, then {reason}"
                 self._safe_hold(land=not self.hold_at_end)
         finally:
+            if self.guard.changed and not self.v.silent():
+                self.guard.restore(self.topics)
             heartbeat.stop()
             self.v.close()
         verdict = None
@@ -138,17 +151,34 @@ class _Flight:
 
     def _preflight(self) -> None:
         self._enter("preflight")
+        preflight.ask_rates(self.link, self.tel, self.action, self.topics)
         if not self.tel.wait(lambda t: t.state is not None and t.clock.ready, 5.0):
             raise Abort("preflight: no position estimate (LOCAL_POSITION_NED) within 5 s")
         if self.tel.sensors_ok is False:
             raise Abort("preflight: the vehicle reports unhealthy sensors (SYS_STATUS)")
         self.action.request_home_position()
-        self.limits = self.v.limits() or DEFAULT_LIMITS
+        self.limits = self._limits_and_params()
         self.stream = compile_with_headroom(self.plan, self.m.frame, self.limits,
                                             self.m.flight.headroom)
         self.topics.stream(self.stream.to_dict())
         for note in self.stream.notes:
             self.topics.say(note, schemas.WARNING)
+
+    def _limits_and_params(self) -> VehicleLimits:
+        """The per-axis limits to compile for; on PX4 also the takeoff floor and the
+        stream-loss failsafe (flight/preflight.py)."""
+        ident = self.tel.identity
+        if ident is None or ident.autopilot != protocol.MAV_AUTOPILOT_PX4:
+            return self.v.limits() or DEFAULT_LIMITS
+        params = Params(self.link, ident.sysid, ident.compid)
+        self.guard.params = params
+        dyn, unit = self.m.problem.dynamics, self.m.frame.m_per_unit
+        envelope = VehicleLimits(dyn.u_max * unit, dyn.v_max * unit)
+        limits = preflight.offboard_limits(params, envelope, self.topics) or DEFAULT_LIMITS
+        self.takeoff_alt_m = preflight.takeoff_height(params, self.m.frame.alt_m, self.guard,
+                                                      self.topics)
+        preflight.stream_loss_failsafe(params, self.failsafe_hold, self.guard, self.topics)
+        return limits
 
     def _arm(self) -> None:
         if self.tel.modes.offboard == "GUIDED":  # ArduPilot arms in the mode it flies in
@@ -162,7 +192,7 @@ class _Flight:
 
     def _takeoff(self) -> None:
         self._enter("takeoff")
-        alt = self.m.frame.alt_m
+        alt = self.takeoff_alt_m
         r = self.v.confirmed(self.action.takeoff(alt), lambda t: t.state is not None
                              and t.state.pos_ned_m[2] < -0.1, 3.0)
         if not r.ok:

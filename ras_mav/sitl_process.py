@@ -50,10 +50,11 @@ class SitlOptions:
     noise_vel_mps: float = 0.0
     lag_s: float = 0.0
     autopilot: str = "px4"
+    vehicle: str = "px4"  # the SITL's --vehicle: px4 (PX4's controller, the default) or ideal
 
     @classmethod
     def for_mission(cls, mission, speed: float, autopilot: str = "px4",
-                    airborne: bool = False) -> SitlOptions:
+                    airborne: bool = False, vehicle: str = "px4") -> SitlOptions:
         """Under the mission's start (on the ground, or hovering at its altitude), with the
         mission's disturbances and seed."""
         d = mission.flight.disturbances
@@ -62,13 +63,14 @@ class SitlOptions:
         return cls(speed=speed, start_ned_m=start, seed=d.seed,
                    wind_ne_mps2=tuple(d.wind_ne_mps2), gust_mps2=d.gust_mps2,
                    noise_pos_m=d.noise_pos_m, noise_vel_mps=d.noise_vel_mps, lag_s=d.lag_s,
-                   autopilot=autopilot)
+                   autopilot=autopilot, vehicle=vehicle)
 
     def argv(self) -> list[str]:
         n, e, d = self.start_ned_m
         # KEY=VALUE: a value starting with "-" (a wind from the south) is not an option
         out = ["--speed", f"{self.speed:g}", f"--start={n!r},{e!r},{d!r}",
-               "--seed", str(self.seed), "--autopilot", self.autopilot]
+               "--seed", str(self.seed), "--autopilot", self.autopilot,
+               "--vehicle", self.vehicle]
         if any(self.wind_ne_mps2):
             out += [f"--wind={self.wind_ne_mps2[0]!r},{self.wind_ne_mps2[1]!r}"]
         if self.gust_mps2:

@@ -174,18 +174,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--vehicle",
         choices=("ideal", "px4"),
-        default="ideal",
+        default="px4",
         help="ideal: the paper's double integrator; px4: PX4's position controller + tilt lag",
     )
     p.add_argument(
         "--px4-defaults",
         action="store_true",
-        help="every PX4 default at once: --vehicle px4 --takeoff-floor --link-rates px4",
+        help="every PX4 default at once (now the defaults): --vehicle px4 --takeoff-floor "
+        "--link-rates px4",
     )
     p.add_argument(
         "--takeoff-floor",
-        action="store_true",
-        help="PX4: MIS_TAKEOFF_ALT is the minimum NAV_TAKEOFF height (off: any height)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="PX4: MIS_TAKEOFF_ALT is the minimum NAV_TAKEOFF height (default; "
+        "--no-takeoff-floor: any height)",
     )
     p.add_argument(
         "--rc",
@@ -203,8 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--link-rates",
         choices=("px4", "compat"),
-        default="compat",
-        help="px4: PX4's per-link stream tables; compat (for now the default): one table",
+        default="px4",
+        help="px4 (default): PX4's per-link stream tables; compat: one table on every link",
     )
     p.add_argument(
         "--param",

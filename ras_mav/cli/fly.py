@@ -58,8 +58,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "(default: the mission's)")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4",
                    help="SITL persona (with --sitl)")
+    p.add_argument("--vehicle", choices=["px4", "ideal"], default="px4",
+                   help="SITL vehicle (with --sitl): px4, PX4's position controller and tilt "
+                   "lag (default), or ideal, the paper's stiff double integrator")
     p.add_argument("--log", default="out/flight.mcap", help="flight log (default out/flight.mcap)")
     p.add_argument("--hold", action="store_true", help="hold in the target instead of landing")
+    p.add_argument("--failsafe-hold", action="store_true",
+                   help="PX4: set the stream-loss failsafe COM_OBL_RC_ACT to Hold (5) for the "
+                   "flight and restore it after (PX4's default 0 returns home without RC)")
+    p.add_argument("--as-gcs", action="store_true",
+                   help="send the ground's heartbeat as a GCS (MAV_TYPE_GCS), so PX4's "
+                   "data-link-loss failsafe NAV_DLL_ACT watches this link; use only where "
+                   "ras-mav is the vehicle's only ground link")
     p.add_argument("--timeout", type=float, default=5.0,
                    help="heartbeat wait, s (default 5)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -94,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
         if args.connect is not None:
             url, clock_rate = args.connect, args.speed
         else:
-            sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file)
+            sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file,
+                                    args.vehicle)
             clock_rate = speed
         sitl_meta = sitl.options.to_metadata() if sitl is not None else None
         result, log_problem = _fly_logged(mission, plan, url, log, args, clock_rate, key,
@@ -187,6 +198,7 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
             rec.metadata("sitl", sitl_meta)
         try:
             result = fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
+                         failsafe_hold=args.failsafe_hold, as_gcs=args.as_gcs,
                          progress=progress, heartbeat_timeout_s=args.timeout)
         except LinkError as exc:
             rec.log(f"error: {exc}", 4)
@@ -246,13 +258,14 @@ def _attach(rec: Recorder, path: Path, data: bytes) -> None:
 
 
 def _start_sitl(mission: Mission, speed: float, autopilot: str,
-                key_file: str | None = None) -> tuple[SitlProcess, str]:
+                key_file: str | None = None, vehicle: str = "px4") -> tuple[SitlProcess, str]:
     """`python -m sim` at the mission's start (on the ground), sending to a fresh port."""
     port = free_udp_port()
-    options = SitlOptions.for_mission(mission, speed, autopilot)
+    options = SitlOptions.for_mission(mission, speed, autopilot, vehicle=vehicle)
     extra = ("--signing-key-file", key_file) if key_file else ()
     sitl = SitlProcess(options, port, extra_args=extra).start()
-    print(f"sitl: started (speed {speed:g}, {autopilot}), link udpin:127.0.0.1:{port}")
+    print(f"sitl: started (speed {speed:g}, {autopilot}, {vehicle} vehicle), "
+          f"link udpin:127.0.0.1:{port}")
     return sitl, f"udpin:127.0.0.1:{port}"
 
 

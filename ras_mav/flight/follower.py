@@ -21,7 +21,7 @@ from ras_mav.setpoints import SetpointStream
 @dataclass(frozen=True)
 class FollowerGains:
     kp: float = 0.3  # per unit error (on top of the autopilot's)
-    ki_per_s: float = 0.8
+    ki_per_s: float = 0.2
     max_m: float = 0.5  # clip of the correction and of the integral's share
     window_s: float = 1.0  # how far back along the plan the nearest point is looked for
     ahead_s: float = 0.1  # and how far ahead

@@ -14,18 +14,21 @@ from ras_mav.link import _protocol as protocol
 from ras_mav.link.transport import Link, MavFrame
 
 
-def send_heartbeat(link: Link) -> MavFrame:
-    """One HEARTBEAT as an onboard controller with no autopilot, state ACTIVE."""
+def send_heartbeat(link: Link, as_gcs: bool = False) -> MavFrame:
+    """One HEARTBEAT as an onboard controller (or, `as_gcs`, a GCS) with no autopilot, state
+    ACTIVE. PX4 counts only MAV_TYPE_GCS heartbeats for its data-link-loss failsafe
+    (NAV_DLL_ACT): as an onboard controller ras-mav is not a GCS link to PX4."""
+    kind = protocol.MAV_TYPE_GCS if as_gcs else protocol.MAV_TYPE_ONBOARD_CONTROLLER
     return link.send(link._mav.heartbeat_encode(
-        protocol.MAV_TYPE_ONBOARD_CONTROLLER, protocol.MAV_AUTOPILOT_INVALID, 0, 0,
-        protocol.MAV_STATE_ACTIVE))
+        kind, protocol.MAV_AUTOPILOT_INVALID, 0, 0, protocol.MAV_STATE_ACTIVE))
 
 
 class GcsHeartbeat:
     """Send a heartbeat every 1 / rate() ground seconds (rate at least 1) until stop()."""
 
-    def __init__(self, link: Link, rate: Callable[[], float] = lambda: 1.0) -> None:
-        self.link, self.rate = link, rate
+    def __init__(self, link: Link, rate: Callable[[], float] = lambda: 1.0,
+                 as_gcs: bool = False) -> None:
+        self.link, self.rate, self.as_gcs = link, rate, as_gcs
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="ras-mav-heartbeat",
                                         daemon=True)
@@ -39,5 +42,5 @@ class GcsHeartbeat:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            send_heartbeat(self.link)
+            send_heartbeat(self.link, self.as_gcs)
             self.link.clock.wait(self._stop, 1.0 / max(1.0, self.rate()))
