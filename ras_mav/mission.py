@@ -107,7 +107,7 @@ class FlightConfig:
     speed: float = 1.0  # SITL speed factor
     land: bool = True  # land and disarm after the stay (else hold)
     track_error_max_m: float = 1.0  # abort to a hold beyond this tracking error
-    headroom: float = 0.8  # the stream uses at most this fraction of the vehicle's accel
+    headroom: float = 0.8  # the stream uses at most this share of the accel and speed limits
     #                        limit (time is stretched to fit); the rest is for corrections
     disturbances: Disturbances = field(default_factory=Disturbances)
 

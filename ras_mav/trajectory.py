@@ -58,9 +58,12 @@ def goto_stream(a: np.ndarray, b: np.ndarray, limits: VehicleLimits, rate_hz: fl
 
 def compile_with_headroom(plan: Plan, frame: FieldFrame, limits: VehicleLimits,
                           headroom: float) -> SetpointStream:
-    """Compile within a share `headroom` of the vehicle's acceleration limit, so that the
-    autopilot and the path follower still have authority to correct errors: a
+    """Compile within a share `headroom` of the vehicle's acceleration and speed limits, so
+    that the autopilot and the path follower still have authority to correct errors: a
     near-time-optimal plan runs at the limit (measured: 0.6 m tracking error into a box
-    without it)."""
-    budget = VehicleLimits(limits.accel_max_mps2 * headroom, limits.speed_max_mps)
+    without it). The speed share is for PX4's cascaded loop, which overshoots the planned
+    speed: on the PX4-like SITL, paper mission, headroom 0.8 on the acceleration alone
+    (stretch 1.118) flew peaks |v| 1.034 and |u| 0.993 against the bound 1 (+0.05 in the
+    verdict); on both (stretch 1.25) 0.924 and 0.836, the ideal vehicle's margins."""
+    budget = VehicleLimits(limits.accel_max_mps2 * headroom, limits.speed_max_mps * headroom)
     return compile_plan(plan, frame, budget)

@@ -170,7 +170,7 @@ def run_case(case: Case, mission_path: Path, speed: float, seed: int, work: Path
     fly = subprocess.Popen(
         [sys.executable, "-m", "ras_mav", "fly", str(mission_file), "--connect",
          f"udpin:127.0.0.1:{gcs}", "--speed", f"{speed:g}", "--log", str(log), "--attach",
-         str(stats_file), "--json"],
+         str(stats_file), "--json", "--failsafe-hold"],  # brake-and-hold on stream loss
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
         start_new_session=True)
     fault_at: float | None = None

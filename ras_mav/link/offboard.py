@@ -54,10 +54,6 @@ class Offboard:
         self._lock = threading.Lock()
         self._hold = np.zeros(3)
         self._hold_phase = "hold"
-        # after a stream with feedback ends: (feedback, vehicle t0 of that stream), so the
-        # hold at its last point keeps the feedback live (a correction frozen at the last
-        # setpoint offsets the hold on an autopilot with its own integrator, PX4)
-        self._hold_feedback: tuple[Feedback, float] | None = None
         self._stream: SetpointStream | None = None
         self._stream_t0_s = 0.0
         self._stream_phase = "stream"
@@ -78,7 +74,6 @@ class Offboard:
         with self._lock:
             self._hold = np.asarray(pos_ned_m, float).copy()
             self._hold_phase = phase
-            self._hold_feedback = None
             self._stream = None
 
     def prime(self, pos_ned_m: np.ndarray, min_s: float = 1.0) -> None:
@@ -164,7 +159,7 @@ class Offboard:
             with self._lock:
                 s, t0, feedback, phase = (self._stream, self._stream_t0_s, self._feedback,
                                           self._stream_phase)
-                hold, hold_phase, hold_fb = self._hold, self._hold_phase, self._hold_feedback
+                hold, hold_phase = self._hold, self._hold_phase
             if s is not current:
                 current, k = s, 0
             if s is None:
@@ -172,11 +167,7 @@ class Offboard:
                 if now < next_hold:
                     ground.sleep(min(next_hold - now, schedule.POLL_S))
                     continue
-                fb_hold = zero
-                if hold_fb is not None:
-                    fb_hold = hold_fb[0](self.clock.now() - hold_fb[1], hold)
-                self.send_setpoint(-1, hold_phase, 0.0, hold, zero, zero, fb_hold,
-                                   DEFAULT_TYPE_MASK)
+                self.send_setpoint(-1, hold_phase, 0.0, hold, zero, zero, zero, DEFAULT_TYPE_MASK)
                 next_hold = now + 1.0 / (self.resend_hz * self.clock.rate)
                 continue
             step = schedule.next_step(self.clock.mono_at(t0 + s.t_s[k]), ground.monotonic_s(),
@@ -197,8 +188,11 @@ class Offboard:
             if k >= len(s):
                 with self._lock:
                     if self._stream is s:
-                        self._hold = s.pos_ned_m[-1] + (zero if feedback is not None else fb)
-                        self._hold_feedback = (feedback, t0) if feedback is not None else None
+                        # the plan's last point, without the follower's last correction:
+                        # the autopilot's own position loop holds it (PX4's has an
+                        # integrator; a correction frozen there offset the hold by 5 cm
+                        # on the PX4-like SITL and failed the stay)
+                        self._hold = s.pos_ned_m[-1].copy()
                         self._hold_phase = "stay"
                         self._stream = None
                 next_hold = ground.monotonic_s()

@@ -1,0 +1,171 @@
+"""The ground against PX4's defaults (issue 15, ground side), through the real SITL over UDP:
+stream rates asked for and checked, the takeoff floor, the stream-loss failsafe, the
+offboard limits, PX4's bytewise integer parameters, the GCS heartbeat."""
+
+import math
+import struct
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+
+from ras_mav.clock import WALL
+from ras_mav.flight import preflight
+from ras_mav.flight.topics import FlightTopics
+from ras_mav.link import _protocol as protocol
+from ras_mav.link.heartbeat import send_heartbeat
+from ras_mav.link.params import Params, decode, encode
+from ras_mav.link.telemetry import Telemetry
+from ras_mav.link.transport import open_link
+from ras_mav.record.reader import open_flight
+from ras_mav.record.writer import Recorder
+from ras_mav.relay import Faults, Relay
+from ras_mav.setpoints import VehicleLimits
+from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
+from sim import SitlConfig, SitlServer
+
+MISSION = ROOT / "missions" / "paper-framed.toml"
+
+
+def _fly(*args: str, timeout_s: float = 150) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ras_mav", "fly", str(MISSION), *args],
+                          capture_output=True, text=True, timeout=timeout_s, cwd=ROOT)
+
+
+def _normal_link_sitl(up: Faults, speed: float):
+    """A PX4-default SITL whose only ground link is a normal-mode one (PX4's radio table:
+    LOCAL_POSITION_NED at 1 Hz), through a relay; returns (relay, sitl, ground port)."""
+    gcs = free_udp_port()
+    relay = Relay(("127.0.0.1", gcs), up=up, seed=1).start()
+    opts = SitlOptions(speed=speed, start_ned_m=(4.5, 0.5, 0.0))  # under the mission's start
+    sitl = SitlProcess(opts, free_udp_port(),  # the onboard-mode target: nobody listens
+                       extra_args=("--gcs-target", f"127.0.0.1:{relay.vehicle_port}")).start()
+    return relay, sitl, gcs
+
+
+def _parse(raw: bytes):
+    return protocol.MAVLINK.MAVLink(None).parse_char(raw)
+
+
+def test_normal_link_rates_raised_takeoff_floor_lowered_failsafe_held_and_restored(tmp_path):
+    relay, sitl, gcs = _normal_link_sitl(Faults(), speed=8)
+    log = tmp_path / "f.mcap"
+    try:
+        r = _fly("--connect", f"udpin:127.0.0.1:{gcs}", "--speed", "8", "--log", str(log),
+                 "--failsafe-hold")
+    finally:
+        sitl.stop()
+        relay.stop()
+    assert r.returncode == 0, r.stdout + r.stderr
+    flight = open_flight(log)
+    sent = [_parse(f.raw) for f in flight.frames if f.direction == "tx"
+            and f.name == "COMMAND_LONG"]
+    by_id = {int(m.param1): m.param2 for m in sent
+             if m.command == protocol.CMD_SET_MESSAGE_INTERVAL}
+    assert by_id[protocol.MSG_LOCAL_POSITION_NED] == pytest.approx(1e6 / 30)
+    assert protocol.MSG_EXTENDED_SYS_STATE in by_id
+    assert "preflight: LOCAL_POSITION_NED at 30 Hz (asked 30 Hz)" in r.stdout
+    # PX4's floor (2.5 m) lowered to the mission's 2 m and put back, as the SITL saw it
+    params = [ln.split("param ", 1)[1] for _, ln in sitl.lines if " param " in ln]
+    assert params == ["MIS_TAKEOFF_ALT=2", "COM_OBL_RC_ACT=5", "COM_OBL_RC_ACT=0",
+                      "MIS_TAKEOFF_ALT=2.5"], params
+    assert "MIS_TAKEOFF_ALT set to 2 m for this flight" in r.stdout
+    assert "COM_OBL_RC_ACT set to 5 (Hold)" in r.stdout
+    assert "MIS_TAKEOFF_ALT restored to 2.5" in r.stdout
+    assert flight.checks[-1]["ok"]
+
+
+def test_rate_that_stays_at_one_hz_is_refused_in_one_line(tmp_path):
+    """Every ground -> vehicle datagram lost: the ask never lands, LOCAL_POSITION_NED stays
+    at the normal link's 1 Hz, and the flight ends in preflight before any setpoint."""
+    relay, sitl, gcs = _normal_link_sitl(Faults(loss=1.0), speed=4)
+    log = tmp_path / "r.mcap"
+    try:
+        r = _fly("--connect", f"udpin:127.0.0.1:{gcs}", "--speed", "4", "--log", str(log))
+    finally:
+        sitl.stop()
+        relay.stop()
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "preflight: LOCAL_POSITION_NED arrives at 1.0 Hz after asking for 30 Hz (need " \
+           ">= 20 Hz to stream setpoints)" in r.stdout
+    assert "Traceback" not in r.stderr
+    tx = [f.name for f in open_flight(log).frames if f.direction == "tx"]
+    assert "SET_POSITION_TARGET_LOCAL_NED" not in tx
+    assert "armed" not in sitl.events()
+
+
+@pytest.fixture
+def px4_link(tmp_path):
+    port = free_udp_port()
+    cfg = SitlConfig(listen_port=0, targets=[("127.0.0.1", port)], speed=4.0, vehicle="px4",
+                     takeoff_floor=True, link_rates="px4")
+    with SitlServer(cfg) as srv:
+        link = open_link(f"udpin:127.0.0.1:{port}")
+        tel = Telemetry(link)
+        rec = Recorder(tmp_path / "p.mcap").start()
+        lines: list[str] = []
+        try:
+            ident = tel.wait_heartbeat(5.0)
+            yield srv, Params(link, ident.sysid, ident.compid), FlightTopics(
+                rec, WALL, lines.append), lines
+        finally:
+            rec.close()
+            tel.close()
+            link.close()
+
+
+def test_stream_loss_failsafe_warned_and_held(px4_link):
+    srv, params, topics, lines = px4_link
+    guard = preflight.ParamGuard(params)
+    preflight.stream_loss_failsafe(params, False, guard, topics)
+    assert "COM_OBL_RC_ACT = 0 (Position) (without RC PX4 falls back to Return)" in lines[-1]
+    assert "--failsafe-hold" in lines[-1] and not guard.changed
+    preflight.stream_loss_failsafe(params, True, guard, topics)
+    assert params.read("COM_OBL_RC_ACT").value == 5
+    guard.restore(topics)
+    assert params.read("COM_OBL_RC_ACT").value == 0
+    assert lines[-1] == "COM_OBL_RC_ACT restored to 0"
+    params.set("COM_OBL_RC_ACT", 4, protocol.PARAM_TYPE_REAL32)
+    preflight.stream_loss_failsafe(params, False, guard, topics)
+    assert lines[-1] == "preflight: stream-loss failsafe COM_OBL_RC_ACT = 4 (Land)"
+
+
+def test_offboard_limits_are_norm_speed_and_tilt_acceleration(px4_link):
+    srv, params, topics, lines = px4_link
+    wide = VehicleLimits(20.0, 20.0)
+    got = preflight.offboard_limits(params, wide, topics)
+    assert got.accel_max_mps2 == pytest.approx(9.80665 / math.sqrt(2), rel=1e-3)  # 45°
+    assert got.speed_max_mps == pytest.approx(12 / math.sqrt(2), rel=1e-4)
+    params.set("MPC_TILTMAX_AIR", 5.0, protocol.PARAM_TYPE_REAL32)
+    params.set("MPC_XY_VEL_MAX", 1.0, protocol.PARAM_TYPE_REAL32)
+    got = preflight.offboard_limits(params, VehicleLimits(1.0, 1.0), topics)
+    assert got.accel_max_mps2 == pytest.approx(9.80665 * math.tan(math.radians(5)) / math.sqrt(2),
+                                               rel=1e-3)  # below the envelope: it binds
+    assert got.speed_max_mps == pytest.approx(1 / math.sqrt(2), rel=1e-4)
+    assert "(g tan 5°) as norms" in lines[-1]
+
+
+def test_takeoff_floor_kept_when_not_lowerable(px4_link):
+    """A mission alt_m below the parameter's range: the floor stays, the takeoff climbs to it
+    and says the go-to-start leg brings the vehicle down to alt_m."""
+    srv, params, topics, lines = px4_link
+    guard = preflight.ParamGuard(params)
+    assert preflight.takeoff_height(params, 3.0, guard, topics) == 3.0  # above the floor
+    got = preflight.takeoff_height(params, -1.0, guard, topics)  # refused by the vehicle
+    assert got == pytest.approx(2.5) and not guard.changed
+    assert "was not lowered: taking off to 2.5 m" in lines[-1]
+
+
+def test_px4_integer_params_are_bytewise():
+    wire = struct.unpack("<f", struct.pack("<i", 5))[0]  # what PX4 sends for INT32 5
+    assert decode(wire, protocol.PARAM_TYPE_INT32) == 5
+    assert encode(5, protocol.PARAM_TYPE_INT32) == wire
+    assert decode(2.5, protocol.PARAM_TYPE_REAL32) == 2.5
+
+
+def test_as_gcs_heartbeat_type():
+    port = free_udp_port()
+    with open_link(f"udpin:127.0.0.1:{port}") as link:
+        assert send_heartbeat(link, as_gcs=True).msg.type == protocol.MAV_TYPE_GCS
+        assert send_heartbeat(link).msg.type == protocol.MAV_TYPE_ONBOARD_CONTROLLER
