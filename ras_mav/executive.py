@@ -156,13 +156,28 @@ class _Flight:
             raise Abort("preflight: no position estimate (LOCAL_POSITION_NED) within 5 s")
         if self.tel.sensors_ok is False:
             raise Abort("preflight: the vehicle reports unhealthy sensors (SYS_STATUS)")
-        self.action.request_home_position()
+        self._home()
         self.limits = self._limits_and_params()
         self.stream = compile_with_headroom(self.plan, self.m.frame, self.limits,
                                             self.m.flight.headroom)
         self.topics.stream(self.stream.to_dict())
         for note in self.stream.notes:
             self.topics.say(note, schemas.WARNING)
+
+    def _home(self) -> None:
+        """HOME_POSITION is the reference for heights (PX4's home z is the ground under the
+        take-off spot; it is not always 0); the horizontal frame stays the vehicle's local
+        NED, as the mission's [frame] origin_ned_m says."""
+        self.action.request_home_position()
+        if not self.tel.wait(lambda t: t.home_ned_m is not None, self.tel.clock.wall_s(2.0)):
+            self.topics.say("preflight: no HOME_POSITION: heights are taken from local z = 0",
+                            schemas.WARNING)
+            return
+        d = self.tel.use_home_height()
+        home = self.tel.home_ned_m
+        assert home is not None
+        self.topics.say(f"home at local NED ({home[0]:.2f}, {home[1]:.2f}, {d:.2f}) m: "
+                        "heights are from home; Return flies there")
 
     def _limits_and_params(self) -> VehicleLimits:
         """The per-axis limits to compile for; on PX4 also the takeoff floor and the

@@ -7,6 +7,7 @@ import struct
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from conftest import ROOT
 
@@ -169,3 +170,61 @@ def test_as_gcs_heartbeat_type():
     with open_link(f"udpin:127.0.0.1:{port}") as link:
         assert send_heartbeat(link, as_gcs=True).msg.type == protocol.MAV_TYPE_GCS
         assert send_heartbeat(link).msg.type == protocol.MAV_TYPE_ONBOARD_CONTROLLER
+
+
+def test_heights_are_from_home_position(tmp_path):
+    """A PX4 whose home is not at the local origin (home z -0.5 m): the ground's states and
+    setpoints are heights from home; the vehicle here is a raw pymavlink peer over UDP."""
+    from pymavlink import mavutil
+
+    from ras_mav.link.action import Action
+    from ras_mav.link.offboard import Offboard
+
+    port = free_udp_port()
+    with open_link(f"udpin:127.0.0.1:{port}") as link:
+        tel = Telemetry(link)
+        peer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                          source_component=1, dialect="common")
+        try:
+            peer.mav.heartbeat_send(protocol.MAVLINK.MAV_TYPE_QUADROTOR,
+                                    protocol.MAV_AUTOPILOT_PX4, 0, 0, 0)
+            peer.mav.home_position_send(473977420, 85455940, 488000, 1.0, 2.0, -0.5,
+                                        [1, 0, 0, 0], 0, 0, 0)
+            assert tel.wait(lambda t: t.home_ned_m is not None, 3.0)
+            assert tel.use_home_height() == -0.5
+            peer.mav.local_position_ned_send(1000, 1.0, 2.0, -2.5, 0, 0, 0)
+            assert tel.wait(lambda t: t.state is not None, 3.0)
+            assert tel.state.pos_ned_m[2] == pytest.approx(-2.0)  # 2 m above home
+            off = Offboard(link, tel, Action(link, tel))
+            off.send_setpoint(0, "test", 0.0, np.array([1.0, 2.0, -2.0]), np.zeros(3),
+                              np.zeros(3), np.zeros(3), 0)
+            got = peer.recv_match(type="SET_POSITION_TARGET_LOCAL_NED", blocking=True,
+                                  timeout=3.0)
+            assert got is not None and got.z == pytest.approx(-2.5)
+        finally:
+            tel.close()
+            peer.close()
+
+
+def test_temporarily_rejected_is_asked_again_then_reported():
+    """PX4 answers a refused arm TEMPORARILY_REJECTED ("not now"): the ground asks again a
+    bounded number of times, then reports it (here the SITL's LAND mode never allows it)."""
+    from ras_mav.link.action import TEMPORARY_TRIES, Action
+
+    port = free_udp_port()
+    cfg = SitlConfig(listen_port=0, targets=[("127.0.0.1", port)], speed=4.0)
+    with SitlServer(cfg), open_link(f"udpin:127.0.0.1:{port}") as link:
+        tel = Telemetry(link)
+        try:
+            tel.wait_heartbeat(5.0)
+            action = Action(link, tel)
+            assert action.set_mode("LAND").ok
+            arms: list[int] = []
+            unsub = link.subscribe(lambda f: arms.append(1) if f.name == "COMMAND_ACK"
+                                   and f.msg.command == protocol.CMD_COMPONENT_ARM_DISARM
+                                   else None)  # one answer per time asked
+            r = action.arm()
+            unsub()
+            assert r.result == "TEMPORARILY_REJECTED" and len(arms) == TEMPORARY_TRIES
+        finally:
+            tel.close()

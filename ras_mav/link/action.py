@@ -16,6 +16,10 @@ _NAMES = {protocol.CMD_COMPONENT_ARM_DISARM: "arm/disarm", protocol.CMD_DO_SET_M
           protocol.CMD_SET_MESSAGE_INTERVAL: "set message interval"}
 
 
+TEMPORARY_TRIES = 3
+TEMPORARY_WAIT_S = 0.5
+
+
 @dataclass(frozen=True)
 class ActionResult:
     """The vehicle's answer to one command: ACCEPTED, DENIED, ..., or TIMEOUT (no answer)."""
@@ -41,7 +45,19 @@ class Action:
         self.timeout_s, self.retries = timeout_s, retries
 
     def command(self, cmd: int, *params: float, what: str | None = None) -> ActionResult:
-        """Send COMMAND_LONG (resent with a rising confirmation) until an ACK or time-out."""
+        """Send COMMAND_LONG (resent with a rising confirmation) until an ACK or time-out;
+        a TEMPORARILY_REJECTED answer (PX4's for a refused arm or mode switch, "not now") is
+        asked again TEMPORARY_TRIES times, TEMPORARY_WAIT_S vehicle seconds apart."""
+        r = self._command_once(cmd, params, what)
+        for _ in range(TEMPORARY_TRIES - 1):
+            if r.result != "TEMPORARILY_REJECTED":
+                break
+            self.link.clock.sleep(self.telemetry.clock.wall_s(TEMPORARY_WAIT_S))
+            r = self._command_once(cmd, params, what)
+        return r
+
+    def _command_once(self, cmd: int, params: tuple[float, ...], what: str | None
+                      ) -> ActionResult:
         ident = self.telemetry.identity
         what = what or _NAMES.get(cmd, f"command {cmd}")
         if ident is None:

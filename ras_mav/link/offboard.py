@@ -135,9 +135,10 @@ class Offboard:
         except Exception:
             boot_ms = 0
         p = pos + fb
+        wire = p + np.array([0.0, 0.0, self.telemetry.home_d_m])  # heights are from home
         msg = self.link._mav.set_position_target_local_ned_encode(
             boot_ms, ident.sysid, ident.compid, protocol.MAV_FRAME_LOCAL_NED, type_mask,
-            float(p[0]), float(p[1]), float(p[2]), float(vel[0]), float(vel[1]),
+            float(wire[0]), float(wire[1]), float(wire[2]), float(vel[0]), float(vel[1]),
             float(vel[2]), float(acc[0]), float(acc[1]), float(acc[2]), 0.0, 0.0)
         frame = self.link.send(msg)
         self.sent += 1

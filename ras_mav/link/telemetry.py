@@ -61,6 +61,7 @@ class _Latest:
     landed: bool = True
     sensors_ok: bool | None = None
     home_alt_m: float | None = None
+    home_ned_m: np.ndarray | None = None  # HOME_POSITION x, y, z in the local frame
     state: VehicleState | None = None
     params: dict[str, float] = field(default_factory=dict)
 
@@ -78,6 +79,10 @@ class Telemetry:
         self._on_state = on_state
         self._on_text = on_statustext
         self._latest = _Latest()
+        # the down coordinate of the ground under home: states are reported relative to it
+        # and setpoints sent with it added (PX4's home z is not 0 when the estimator's
+        # origin is not at the take-off spot); set once in preflight (use_home_height)
+        self.home_d_m = 0.0
         self._cond = threading.Condition()
         self._unsub = link.subscribe(self._on_frame)
 
@@ -109,6 +114,16 @@ class Telemetry:
     def landed(self) -> bool:
         """EXTENDED_SYS_STATE says on the ground (True until it says otherwise)."""
         return self._latest.landed
+
+    @property
+    def home_ned_m(self) -> np.ndarray | None:
+        return self._latest.home_ned_m
+
+    def use_home_height(self) -> float:
+        """Take heights from home from now on (HOME_POSITION z; 0 before it arrived)."""
+        home = self._latest.home_ned_m
+        self.home_d_m = float(home[2]) if home is not None else 0.0
+        return self.home_d_m
 
     def param(self, name: str) -> float | None:
         return self._latest.params.get(name)
@@ -179,7 +194,7 @@ class Telemetry:
         elif name == "LOCAL_POSITION_NED":
             t_s = msg.time_boot_ms / 1000.0
             self.clock.add(frame.t_mono_ns / 1e9, t_s)
-            st = VehicleState(t_s, frame.t_mono_ns, np.array([msg.x, msg.y, msg.z]),
+            st = VehicleState(t_s, frame.t_mono_ns, np.array([msg.x, msg.y, msg.z - self.home_d_m]),
                               np.array([msg.vx, msg.vy, msg.vz]), latest.armed, latest.mode,
                               latest.landed)
             latest.state = st
@@ -196,6 +211,7 @@ class Telemetry:
                 not present & prearm or bool(health & prearm))
         elif name == "HOME_POSITION":
             latest.home_alt_m = msg.altitude / 1000.0
+            latest.home_ned_m = np.array([msg.x, msg.y, msg.z], dtype=float)
         elif name == "PARAM_VALUE":
             latest.params[_param_id(msg.param_id)] = float(msg.param_value)
         elif name == "STATUSTEXT" and self._on_text is not None:
