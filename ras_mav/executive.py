@@ -33,7 +33,7 @@ from ras_mav.plan import Plan
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
 from ras_mav.setpoints import SetpointStream, VehicleLimits
-from ras_mav.trajectory import compile_with_headroom, goto_stream
+from ras_mav.trajectory import compile_with_headroom, goto_stream, stay_point
 from ras_mav.verify import Verdict
 
 __all__ = ["Abort", "FlightResult", "fly"]
@@ -239,9 +239,13 @@ class _Flight:
 
     def _stay(self) -> None:
         self._enter("stay")
+        final = self.plan.states[-1]
+        self.off.set_hold(stay_point(final[[0, 2]], self.m.problem.target.box, self.m.frame),
+                          "stay")
         end = self.v.t0_s + self._compiled().duration_s + self.m.flight.stay_s
-        self.v.watch(lambda: self.tel.clock.now() >= end, self.m.flight.stay_s + 10.0, "stay",
-                     track=True)
+        # the hold is the autopilot's: the plan's tracking bound ends with the stream (the
+        # stay point is up to STAY_INSET_M from the plan's end); the verdict judges the stay
+        self.v.watch(lambda: self.tel.clock.now() >= end, self.m.flight.stay_s + 10.0, "stay")
 
     def _land_or_hold(self) -> None:
         if self.hold_at_end:

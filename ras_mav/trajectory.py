@@ -9,6 +9,7 @@ import numpy as np
 
 from ras_mav.compiler import compile_plan
 from ras_mav.frames import FieldFrame
+from ras_mav.model.sets import Box
 from ras_mav.plan import Plan
 from ras_mav.setpoints import SetpointStream, VehicleLimits
 
@@ -67,3 +68,22 @@ def compile_with_headroom(plan: Plan, frame: FieldFrame, limits: VehicleLimits,
     verdict); on both (stretch 1.25) 0.924 and 0.836, the ideal vehicle's margins."""
     budget = VehicleLimits(limits.accel_max_mps2 * headroom, limits.speed_max_mps * headroom)
     return compile_plan(plan, frame, budget)
+
+
+STAY_INSET_M = 0.1  # how far inside the target's edges the stay holds (at most its half-width)
+
+
+def stay_point(end_xy: np.ndarray, target: Box, frame: FieldFrame,
+               inset_m: float = STAY_INSET_M) -> np.ndarray:
+    """Where the stay holds (NED, m): the plan's end (field units, (2,)) moved at most
+    inset_m inside the target's edges. Plans end on the target's edge (route-lp's paper
+    plan 5 mm inside its corner), and a PX4 position loop that settles with a few
+    centimetres of overshoot (its velocity integrator) then left the target during the stay
+    (measured on the PX4-like SITL under load). The box is convex, so the short move from
+    the plan's end to this point stays in the target."""
+    m = inset_m / frame.m_per_unit
+    mx = min(m, 0.5 * (target.x_hi - target.x_lo))
+    my = min(m, 0.5 * (target.y_hi - target.y_lo))
+    xy = np.array([np.clip(end_xy[0], target.x_lo + mx, target.x_hi - mx),
+                   np.clip(end_xy[1], target.y_lo + my, target.y_hi - my)])
+    return frame.to_ned(xy)

@@ -138,13 +138,15 @@ def test_offboard_limits_are_norm_speed_and_tilt_acceleration(px4_link):
     got = preflight.offboard_limits(params, wide, topics)
     assert got.accel_max_mps2 == pytest.approx(9.80665 / math.sqrt(2), rel=1e-3)  # 45°
     assert got.speed_max_mps == pytest.approx(12 / math.sqrt(2), rel=1e-4)
-    params.set("MPC_TILTMAX_AIR", 5.0, protocol.PARAM_TYPE_REAL32)
+    assert params.set("MPC_TILTMAX_AIR", 20.0, protocol.PARAM_TYPE_REAL32).value == 20
     params.set("MPC_XY_VEL_MAX", 1.0, protocol.PARAM_TYPE_REAL32)
-    got = preflight.offboard_limits(params, VehicleLimits(1.0, 1.0), topics)
-    assert got.accel_max_mps2 == pytest.approx(9.80665 * math.tan(math.radians(5)) / math.sqrt(2),
-                                               rel=1e-3)  # below the envelope: it binds
+    got = preflight.offboard_limits(params, VehicleLimits(2.0, 1.0), topics)
+    tilt = 9.80665 * math.tan(math.radians(20)) / math.sqrt(2)  # 2.52 per axis: envelope binds
+    assert got.accel_max_mps2 == 2.0
+    got = preflight.offboard_limits(params, wide, topics)
+    assert got.accel_max_mps2 == pytest.approx(tilt, rel=1e-3)
     assert got.speed_max_mps == pytest.approx(1 / math.sqrt(2), rel=1e-4)
-    assert "(g tan 5°) as norms" in lines[-1]
+    assert "(g tan 20°) as norms" in lines[-1]
 
 
 def test_takeoff_floor_kept_when_not_lowerable(px4_link):
