@@ -116,7 +116,10 @@ def test_cli_px4_fidelity_options():
                                     ("normal", [("127.0.0.1", 14551)])]
     cfg = config_from_args(build_parser().parse_args(["--px4-defaults"]))
     assert (cfg.vehicle, cfg.takeoff_floor, cfg.link_rates) == ("px4", True, "px4")
-    cfg = config_from_args(build_parser().parse_args([]))
+    cfg = config_from_args(build_parser().parse_args([]))  # PX4's defaults are the defaults
+    assert (cfg.vehicle, cfg.takeoff_floor, cfg.link_rates) == ("px4", True, "px4")
+    cfg = config_from_args(build_parser().parse_args(
+        ["--vehicle", "ideal", "--no-takeoff-floor", "--link-rates", "compat"]))
     assert (cfg.vehicle, cfg.takeoff_floor, cfg.link_rates) == ("ideal", False, "compat")
     for bad, why in ((["--param", "NOPE=1"], "unknown parameter"),
                      (["--param", "COM_OBL_RC_ACT=9"], "expected an integer in [0, 7]"),
