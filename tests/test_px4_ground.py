@@ -19,6 +19,7 @@ from ras_mav.link.heartbeat import send_heartbeat
 from ras_mav.link.params import Params, decode, encode
 from ras_mav.link.telemetry import Telemetry
 from ras_mav.link.transport import open_link
+from ras_mav.mission import load_mission
 from ras_mav.record.reader import open_flight
 from ras_mav.record.writer import Recorder
 from ras_mav.relay import Faults, Relay
@@ -39,7 +40,7 @@ def _normal_link_sitl(up: Faults, speed: float):
     LOCAL_POSITION_NED at 1 Hz), through a relay; returns (relay, sitl, ground port)."""
     gcs = free_udp_port()
     relay = Relay(("127.0.0.1", gcs), up=up, seed=1).start()
-    opts = SitlOptions(speed=speed, start_ned_m=(4.5, 0.5, 0.0))  # under the mission's start
+    opts = SitlOptions.for_mission(load_mission(MISSION), speed)  # under the mission's start
     sitl = SitlProcess(opts, free_udp_port(),  # the onboard-mode target: nobody listens
                        extra_args=("--gcs-target", f"127.0.0.1:{relay.vehicle_port}")).start()
     return relay, sitl, gcs
@@ -50,10 +51,10 @@ def _parse(raw: bytes):
 
 
 def test_normal_link_rates_raised_takeoff_floor_lowered_failsafe_held_and_restored(tmp_path):
-    relay, sitl, gcs = _normal_link_sitl(Faults(), speed=8)
+    relay, sitl, gcs = _normal_link_sitl(Faults(), speed=5)
     log = tmp_path / "f.mcap"
     try:
-        r = _fly("--connect", f"udpin:127.0.0.1:{gcs}", "--speed", "8", "--log", str(log),
+        r = _fly("--connect", f"udpin:127.0.0.1:{gcs}", "--speed", "5", "--log", str(log),
                  "--failsafe-hold")
     finally:
         sitl.stop()
