@@ -1,6 +1,8 @@
 """fly(mission, plan, link, recorder) -> FlightResult: the flight as a sequence of phases.
 
-connect (first vehicle heartbeat) -> preflight (position estimate, health, limits, compile)
+connect (first vehicle heartbeat) -> preflight (stream rates asked and measured, position
+estimate, health, home, limits; on PX4 the takeoff floor and the stream-loss failsafe, see
+flight/preflight.py; compile)
 -> arm -> takeoff -> prime (setpoints before the mode switch, PX4's rule) -> offboard
 (OFFBOARD on PX4, GUIDED on ArduPilot) -> go to the plan's start -> stream the compiled plan
 on the vehicle's clock with the path follower's correction -> stay -> land and disarm (or
