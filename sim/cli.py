@@ -316,7 +316,8 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         listen_port=args.listen,
         bind_host=args.bind,
         vehicle="px4" if args.px4_defaults else args.vehicle,
-        takeoff_floor=args.takeoff_floor or args.px4_defaults,
+        # MIS_TAKEOFF_ALT's floor is PX4's (navigator takeoff.cpp); ArduPilot has none
+        takeoff_floor=(args.takeoff_floor or args.px4_defaults) and args.autopilot == "px4",
         rc_present=args.rc,
         link_rates="px4" if args.px4_defaults else args.link_rates,
         params=_start_params(args),
