@@ -191,6 +191,7 @@ def test_heights_are_from_home_position(tmp_path):
         try:
             peer.mav.heartbeat_send(protocol.MAVLINK.MAV_TYPE_QUADROTOR,
                                     protocol.MAV_AUTOPILOT_PX4, 0, 0, 0)
+            tel.wait_heartbeat(3.0)
             peer.mav.home_position_send(473977420, 85455940, 488000, 1.0, 2.0, -0.5,
                                         [1, 0, 0, 0], 0, 0, 0)
             assert tel.wait(lambda t: t.home_ned_m is not None, 3.0)

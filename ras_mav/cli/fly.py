@@ -7,19 +7,25 @@ endpoint and refuses to without an explicit [frame] in the mission.
 The log is recorded into a temporary file beside `--log` and renamed over it when the
 vehicle first answers: a bad URL or a silent endpoint never touches a previous log (a
 silent endpoint's record is kept only where no log was before), while a ground killed
-mid-flight still leaves its truncated log at the `--log` path.
+mid-flight still leaves its truncated log at the `--log` path. The temporary name is
+`.NAME.ras-mav-PID.XXXXXXXX.part`; a ground killed before its vehicle answered leaves one,
+which a later `fly` to the same log removes once it is older than STALE_TEMP_S and its
+process is gone.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
+import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ras_mav import fileio
-from ras_mav.cli._common import hard_deadline, in_range, print_json
+from ras_mav.cli._common import add_target_system, hard_deadline, in_range, print_json
 from ras_mav.cli._planning import add_planning_options, planning_choice
 from ras_mav.compiler import check_plan_for_mission
 from ras_mav.errors import LinkError, UsageError
@@ -37,6 +43,8 @@ if TYPE_CHECKING:
     from ras_mav.live import LiveView
 
 DEFAULT_MISSION = "missions/paper.toml"
+STALE_TEMP_S = 60.0  # a temporary log older than this whose fly process is gone is removed
+_TEMP_TAG = "ras-mav-"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -82,6 +90,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--foxglove", nargs="?", type=int, const=8765, metavar="PORT",
                    help="serve the flight live to Foxglove (WebSocket, ws://127.0.0.1:PORT, "
                    "default 8765; 0 picks a free port); needs ras-mav[live]")
+    add_target_system(p, "fly")
     add_planning_options(p.add_argument_group("planning (a mission source; as in `plan`)"))
     p.set_defaults(run=run)
 
@@ -175,7 +184,7 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
                 sys.stderr.write("\n")
             print(line, flush=True)
 
-    tmp = fileio.new_temp(log, "--log")
+    tmp = _log_temp(log)
     existed = log.exists()
     rec = Recorder(tmp)
     live = _live_view(args.foxglove, rec)
@@ -199,7 +208,8 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
         try:
             result = fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
                          failsafe_hold=args.failsafe_hold, as_gcs=args.as_gcs,
-                         progress=progress, heartbeat_timeout_s=args.timeout)
+                         progress=progress, heartbeat_timeout_s=args.timeout,
+                         target_system=args.target_system)
         except LinkError as exc:
             rec.log(f"error: {exc}", 4)
             raise
@@ -226,6 +236,32 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
     else:
         when = f"{rec.last_complete_t_s:.2f} s after the log started (wall clock)"
     return result, f"{rec.failure}; last complete data at t = {when}"
+
+
+def _log_temp(log: Path) -> Path:
+    """The log's new temporary file, after removing this log name's stale ones (left by a
+    fly killed before its vehicle answered: older than STALE_TEMP_S, its process gone)."""
+    head = f".{log.name}.{_TEMP_TAG}"
+    for old in log.parent.glob(f"{glob.escape(head)}*.part"):
+        pid = old.name[len(head):].split(".", 1)[0]
+        try:
+            if not pid.isdigit() or _alive(int(pid)) or \
+                    time.time() - old.stat().st_mtime < STALE_TEMP_S:
+                continue
+            old.unlink()
+        except OSError:
+            continue  # gone already, or not ours to remove
+    return fileio.new_temp(log, "--log", tag=f"{_TEMP_TAG}{os.getpid()}.")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
 
 
 def _live_view(port: int | None, rec: Recorder) -> LiveView | None:
@@ -283,6 +319,10 @@ def _report(result: FlightResult, log: Path, as_json: bool, log_problem: str | N
         print(f"  flown verdict: {'SATISFIED' if result.verdict.ok else 'FAILED'}")
         for line in result.verdict.summary_lines():
             print("  " + line)
+    if result.foreign_frames:
+        print(f"  link: {sum(result.foreign_frames.values())} frames from other systems "
+              "ignored (" + ", ".join(f"system {s}: {n}" for s, n in
+                                      result.foreign_frames.items()) + ")")
     if log_problem is not None:
         print(f"  log incomplete: {log_problem} ({log})")
     else:

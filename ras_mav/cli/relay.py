@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
 import signal
 import sys
 import time
 
-from ras_mav.cli._common import SEED, number
+from ras_mav.cli._common import SEED, add_target_system, number
 from ras_mav.errors import UsageError
 from ras_mav.fileio import check_output, write_json_atomic
-from ras_mav.relay import Faults, Relay, parse_outage
-
-_KEYS = {f.name for f in dataclasses.fields(Faults)}
+from ras_mav.relay import Relay, parse_faults
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -38,36 +34,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="stop after this many seconds")
     p.add_argument("--stats-json", metavar="FILE",
                    help="write the counters here every second and at exit")
+    add_target_system(p, "send the ground's datagrams to")
     p.set_defaults(run=run)
-
-
-def parse_faults(items: list[str]) -> tuple[Faults, Faults]:
-    values: dict[str, dict[str, object]] = {"up": {}, "down": {}}
-    for item in items:
-        direction, _, rest = item.partition(":")
-        key, _, raw = rest.partition("=")
-        if direction not in ("up", "down", "both") or not raw:
-            raise UsageError("--fault", "DIR:KEY=VALUE with DIR up, down or both", item)
-        key = "outages" if key == "outage" else key
-        if key not in _KEYS:
-            raise UsageError("--fault", f"a key among {sorted(_KEYS - {'outages'})} or outage",
-                             key)
-        try:
-            value: object = parse_outage(raw) if key == "outages" else float(raw)
-        except ValueError:
-            what = "START,DURATION seconds" if key == "outages" else "a number"
-            raise UsageError("--fault", f"{key}={what}", raw) from None
-        if key != "outages" and not math.isfinite(value):  # type: ignore[arg-type]
-            raise UsageError("--fault", f"a finite {key}", raw)
-        for d in (("up", "down") if direction == "both" else (direction,)):
-            if key == "outages":
-                values[d]["outages"] = (*values[d].get("outages", ()), value)  # type: ignore
-            else:
-                values[d][key] = value
-    try:
-        return Faults(**values["up"]), Faults(**values["down"])  # type: ignore[arg-type]
-    except ValueError as exc:
-        raise UsageError("--fault", "valid fault values", str(exc)) from None
 
 
 def _address(text: str) -> tuple[str, int]:
@@ -85,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.vehicle_port < 65536:
         raise UsageError("--vehicle-port", "a port number", args.vehicle_port)
     try:
-        relay = Relay(ground, up, down, seed=args.seed, vehicle_port=args.vehicle_port)
+        relay = Relay(ground, up, down, seed=args.seed, vehicle_port=args.vehicle_port,
+                      target_system=args.target_system)
     except OSError as exc:
         raise UsageError("--vehicle-port", "a free port", f"{args.vehicle_port}: {exc}") from None
     stopping = []
