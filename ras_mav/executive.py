@@ -1,11 +1,13 @@
 """fly(mission, plan, link, recorder) -> FlightResult: the flight as a sequence of phases.
 
 connect (first vehicle heartbeat) -> preflight (stream rates asked and measured, position
-estimate, health, home, limits; on PX4 the takeoff floor and the stream-loss failsafe, see
-flight/preflight.py; compile)
--> arm -> takeoff -> prime (setpoints before the mode switch, PX4's rule) -> offboard
-(OFFBOARD on PX4, GUIDED on ArduPilot) -> go to the plan's start -> stream the compiled plan
-on the vehicle's clock with the path follower's correction -> stay -> land and disarm (or
+estimate, health, home, limits, on PX4 the takeoff floor and the stream-loss failsafe
+(flight/preflight.py), the
+transit from the vehicle's position to the plan's start planned and verified (transit.py),
+compile) -> arm (from a mode that allows it) -> takeoff -> prime (setpoints before the mode
+switch, PX4's rule) -> offboard (OFFBOARD on PX4, GUIDED on ArduPilot) -> transit and plan
+as one stream on the vehicle's clock with the path follower's correction (the transit's
+setpoints have negative stream times, the plan's start at 0) -> stay -> land and disarm (or
 hold). The watchdog ends any phase early (link lost, vehicle left offboard, tracking error
 over the bound, time limit) with a one-line reason; the vehicle then goes to the
 autopilot's hold. The flown track is judged last, by the one flown verdict.
@@ -15,12 +17,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
-
 from ras_mav.flight import preflight
 from ras_mav.flight.follower import PathFollower
 from ras_mav.flight.result import FlightResult, concluded
 from ras_mav.flight.topics import FlightTopics, progress_line
+from ras_mav.flight.transit_phase import arming_mode, planned_stream, replanned_if_drifted
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.verdict import judge_flight
 from ras_mav.flight.watchdog import Abort
@@ -35,14 +36,14 @@ from ras_mav.plan import Plan
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
 from ras_mav.setpoints import SetpointStream, VehicleLimits
-from ras_mav.trajectory import compile_with_headroom, goto_stream, stay_point
+from ras_mav.trajectory import stay_point
+from ras_mav.transit import Transit
 from ras_mav.verify import Verdict
 
 __all__ = ["Abort", "FlightResult", "fly"]
 
 DEFAULT_LIMITS = VehicleLimits(1.0, 1.0)  # when the vehicle does not report its own
 STREAM_LEAD_S = 0.1  # vehicle seconds between scheduling a stream and its first setpoint
-_BEFORE_STREAM = ("connect", "preflight", "arm", "takeoff", "prime", "goto")
 
 
 def fly(mission: Mission, plan: Plan, link: Link, recorder: Recorder, *, hold: bool = False,
@@ -68,12 +69,6 @@ def _level_at(alt_m: float) -> Callable[[VehicleState], bool]:
     return lambda st: abs(st.pos_ned_m[2] + alt_m) < 0.15 and abs(st.vel_ned_mps[2]) < 0.2
 
 
-def _settled_at(pos_ned_m: np.ndarray) -> Callable[[VehicleState], bool]:
-    """Within 5 cm of pos_ned_m and at rest (below 5 cm/s)."""
-    return lambda st: bool(np.linalg.norm(st.pos_ned_m - pos_ned_m) < 0.05
-                           and np.linalg.norm(st.vel_ned_mps) < 0.05)
-
-
 def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopics,
                    v: Vehicle) -> Verdict | None:
     """The one flown verdict on the recorded states, written to the log's /check/results."""
@@ -83,6 +78,23 @@ def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopi
     if verdict is not None:
         topics.flown_verdict(verdict)
     return verdict
+
+
+def _conclude(f: _Flight, completed: bool, reason: str, interrupted: bool) -> FlightResult:
+    """After the flight: the outcome and the flown verdict recorded (a flight that never
+    streamed is "not flown" and gets no verdict), and the FlightResult."""
+    f.topics.outcome(f.streamed, completed, reason)
+    verdict = None
+    if f.stream is not None and f.streamed:
+        verdict = _flown_verdict(f.m, f.plan, f.stream, f.topics, f.v)
+    ok, reason = concluded(completed, reason, verdict)
+    persona = f.tel.identity.persona if f.tel.identity else ""
+    states, t0 = f.topics.states, f.v.t0_s
+    flight_s = max(0.0, states[-1].t_s - t0) if states and f.stream else 0.0
+    return FlightResult(ok, completed, reason, verdict, f.stream, persona,
+                        f.v.watchdog.max_track_error_m, f.off.skipped,
+                        list(f.off.send_mono_ns), flight_s, interrupted,
+                        foreign_frames=f.tel.lock.foreign(), flown=f.streamed)
 
 
 class _Flight:
@@ -100,6 +112,8 @@ class _Flight:
         self.phase = "connect"
         self.limits = DEFAULT_LIMITS
         self.stream: SetpointStream | None = None
+        self.transit: Transit | None = None
+        self.streamed = False  # the stream (transit, then plan) began: the vehicle flew
         self.failsafe_hold, self.as_gcs = False, False
         self.guard = preflight.ParamGuard()
         self.takeoff_alt_m = mission.frame.alt_m
@@ -112,7 +126,7 @@ class _Flight:
         try:
             try:
                 for phase in (self._connect, self._preflight, self._arm, self._takeoff,
-                              self._prime_and_offboard, self._go_to_start, self._stream,
+                              self._prime_and_offboard, self._transit, self._stream,
                               self._stay):
                     phase()
                 completed, reason = True, "flew the plan and held the target"
@@ -132,17 +146,7 @@ class _Flight:
                 self.guard.restore(self.topics)
             heartbeat.stop()
             self.v.close()
-        verdict = None
-        if self.stream is not None and self.phase not in _BEFORE_STREAM:
-            verdict = _flown_verdict(self.m, self.plan, self.stream, self.topics, self.v)
-        ok, reason = concluded(completed, reason, verdict)
-        persona = self.tel.identity.persona if self.tel.identity else ""
-        states, t0 = self.topics.states, self.v.t0_s
-        flight_s = max(0.0, states[-1].t_s - t0) if states and self.stream else 0.0
-        return FlightResult(ok, completed, reason, verdict, self.stream, persona,
-                            self.v.watchdog.max_track_error_m, self.off.skipped,
-                            list(self.off.send_mono_ns), flight_s, interrupted,
-                            self.tel.lock.foreign())
+        return _conclude(self, completed, reason, interrupted)
 
     # -- the phases ----------------------------------------------------------------------
     def _connect(self) -> None:
@@ -162,11 +166,9 @@ class _Flight:
             raise Abort("preflight: the vehicle reports unhealthy sensors (SYS_STATUS)")
         self._home()
         self.limits = self._limits_and_params()
-        self.stream = compile_with_headroom(self.plan, self.m.frame, self.limits,
-                                            self.m.flight.headroom)
-        self.topics.stream(self.stream.to_dict())
-        for note in self.stream.notes:
-            self.topics.say(note, schemas.WARNING)
+        self.transit, self.stream = planned_stream(self.m, self.plan,
+                                                   self.v.state("preflight"), self.limits,
+                                                   self.topics)
 
     def _home(self) -> None:
         """HOME_POSITION is the reference for heights (PX4's home z is the ground under the
@@ -200,10 +202,13 @@ class _Flight:
         return limits
 
     def _arm(self) -> None:
-        if self.tel.modes.offboard == "GUIDED":  # ArduPilot arms in the mode it flies in
-            r = self.action.set_mode("GUIDED")
+        """Arm from a mode that allows it (a landed PX4 sits in LAND, which does not)."""
+        want, was = arming_mode(self.tel.modes), self.tel.mode
+        if was != want:
+            r = self.action.set_mode(want)
             if not r.ok:
-                raise _refused("GUIDED", r)
+                raise _refused(f"mode {want} (to arm in)", r)
+            self.topics.say(f"mode {was or '?'} -> {want}, a mode that allows arming")
         self._enter("arm")
         r = self.v.confirmed(self.action.arm(), lambda t: t.armed, 2.0)
         if not r.ok:
@@ -227,19 +232,26 @@ class _Flight:
             raise _refused(self.tel.modes.offboard, r)
         self.v.watchdog.in_offboard = True
 
-    def _go_to_start(self) -> None:
-        start = self._compiled().pos_ned_m[0]
-        self._enter("goto", "to the plan's start")
-        go = goto_stream(self.v.state("goto").pos_ned_m, start, self.limits,
-                         self._compiled().rate_hz)
-        self.v.stream(go, self.tel.clock.now() + STREAM_LEAD_S, "goto", 20.0)
-        self.v.watch(self.v.reached(_settled_at(start)), 20.0, "goto")
+    def _transit(self) -> None:
+        """Stream from the transit's first setpoint; the plan's start is stream time 0."""
+        again = replanned_if_drifted(self.m, self.plan, self.v.state("transit"),
+                                     self._compiled(), self.limits, self.topics)
+        if again is not None:
+            self.transit, self.stream = again
+        stream = self._compiled()
+        lead_s = -float(stream.t_s[0])
+        self._enter("transit", f"{lead_s:.2f} s to the plan's start")
+        self.v.follow(PathFollower(stream), self.tel.clock.now() + STREAM_LEAD_S + lead_s)
+        self.off.stream(stream, self.v.t0_s, self.v.correction, phase="stream")
+        self.streamed = True
+        self.v.watch(lambda: self.tel.clock.now() >= self.v.t0_s, lead_s + 10.0, "transit",
+                     track=True)
 
     def _stream(self) -> None:
         stream = self._compiled()
         self._enter("stream")
-        self.v.follow(PathFollower(stream), self.tel.clock.now() + STREAM_LEAD_S)
-        self.v.stream(stream, self.v.t0_s, "stream", 10.0, self.v.correction)
+        self.v.watch(lambda: self.off.wait_stream(0.0), stream.duration_s + 10.0, "stream",
+                     track=True)
 
     def _stay(self) -> None:
         self._enter("stay")

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ras_mav.errors import LinkError
+from ras_mav.errors import LinkError, NoVehicleError
 from ras_mav.link import _protocol as protocol
 from ras_mav.link.lock import Identity, VehicleLock, is_autopilot, window_s
 from ras_mav.link.transport import Link, MavFrame
@@ -152,7 +152,9 @@ class Telemetry:
         to hear any other autopilot. LinkError if none; VehiclesError if several."""
         lock = self.lock
         if not self.wait(lambda t: lock.ready, timeout_s):
-            raise LinkError(f"{self.link.url}: {lock.missing()} within {timeout_s:g} s")
+            # nobody at all: the flight failed (exit 1); only others: a wrong --target-system
+            error = LinkError if lock.candidates else NoVehicleError
+            raise error(f"{self.link.url}: {lock.missing()} within {timeout_s:g} s")
         if lock.target_system is None and lock.first_candidate_mono_ns is not None:
             self.link.clock.sleep_until(lock.first_candidate_mono_ns / 1e9
                                         + window_s(self.clock.rate))
