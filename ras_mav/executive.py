@@ -1,6 +1,8 @@
 """fly(mission, plan, link, recorder) -> FlightResult: the flight as a sequence of phases.
 
-connect (first vehicle heartbeat) -> preflight (position estimate, health, limits, the
+connect (first vehicle heartbeat) -> preflight (stream rates asked and measured, position
+estimate, health, home, limits, on PX4 the takeoff floor and the stream-loss failsafe
+(flight/preflight.py), the
 transit from the vehicle's position to the plan's start planned and verified (transit.py),
 compile) -> arm (from a mode that allows it) -> takeoff -> prime (setpoints before the mode
 switch, PX4's rule) -> offboard (OFFBOARD on PX4, GUIDED on ArduPilot) -> transit and plan
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from ras_mav.flight import preflight
 from ras_mav.flight.follower import PathFollower
 from ras_mav.flight.result import FlightResult, concluded
 from ras_mav.flight.topics import FlightTopics, progress_line
@@ -22,8 +25,10 @@ from ras_mav.flight.transit_phase import arming_mode, planned_stream, replanned_
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.verdict import judge_flight
 from ras_mav.flight.watchdog import Abort
+from ras_mav.link import _protocol as protocol
 from ras_mav.link.action import ActionResult
 from ras_mav.link.heartbeat import GcsHeartbeat
+from ras_mav.link.params import Params
 from ras_mav.link.telemetry import VehicleState
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
@@ -31,6 +36,7 @@ from ras_mav.plan import Plan
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
 from ras_mav.setpoints import SetpointStream, VehicleLimits
+from ras_mav.trajectory import stay_point
 from ras_mav.transit import Transit
 from ras_mav.verify import Verdict
 
@@ -42,11 +48,16 @@ STREAM_LEAD_S = 0.1  # vehicle seconds between scheduling a stream and its first
 
 def fly(mission: Mission, plan: Plan, link: Link, recorder: Recorder, *, hold: bool = False,
         speed: float | None = None, progress: Callable[[str], None] | None = None,
-        heartbeat_timeout_s: float = 5.0, target_system: int | None = None) -> FlightResult:
+        heartbeat_timeout_s: float = 5.0, target_system: int | None = None,
+        failsafe_hold: bool = False, as_gcs: bool = False) -> FlightResult:
     """Fly `plan` for `mission` over `link`, recording to `recorder` (already started).
-    Every wait runs on the link's Clock; `target_system` picks the vehicle among several."""
-    return _Flight(mission, plan, link, recorder, hold, speed, progress,
-                   heartbeat_timeout_s, target_system).run()
+    Every wait runs on the link's Clock; `target_system` picks the vehicle among several.
+    `failsafe_hold` sets PX4's stream-loss failsafe to Hold for the flight; `as_gcs` sends
+    the ground's heartbeat as a GCS (what PX4's data-link-loss failsafe counts)."""
+    flight = _Flight(mission, plan, link, recorder, hold, speed, progress,
+                     heartbeat_timeout_s, target_system)
+    flight.failsafe_hold, flight.as_gcs = failsafe_hold, as_gcs
+    return flight.run()
 
 
 def _refused(what: str, r: ActionResult) -> Abort:
@@ -103,10 +114,14 @@ class _Flight:
         self.stream: SetpointStream | None = None
         self.transit: Transit | None = None
         self.streamed = False  # the stream (transit, then plan) began: the vehicle flew
+        self.failsafe_hold, self.as_gcs = False, False
+        self.guard = preflight.ParamGuard()
+        self.takeoff_alt_m = mission.frame.alt_m
 
     def run(self) -> FlightResult:
         self.topics.plan_side(self.m, self.plan, self.link.url)
-        heartbeat = GcsHeartbeat(self.link, lambda: self.tel.clock.rate).start()
+        heartbeat = GcsHeartbeat(self.link, lambda: self.tel.clock.rate,
+                                 as_gcs=self.as_gcs).start()
         interrupted, completed, reason = False, False, ""
         try:
             try:
@@ -127,6 +142,8 @@ class _Flight:
                     reason = f"flew the plan, then {reason}"
                 self._safe_hold(land=not self.hold_at_end)
         finally:
+            if self.guard.changed and not self.v.silent():
+                self.guard.restore(self.topics)
             heartbeat.stop()
             self.v.close()
         return _conclude(self, completed, reason, interrupted)
@@ -142,15 +159,47 @@ class _Flight:
 
     def _preflight(self) -> None:
         self._enter("preflight")
+        preflight.ask_rates(self.link, self.tel, self.action, self.topics)
         if not self.tel.wait(lambda t: t.state is not None and t.clock.ready, 5.0):
             raise Abort("preflight: no position estimate (LOCAL_POSITION_NED) within 5 s")
         if self.tel.sensors_ok is False:
             raise Abort("preflight: the vehicle reports unhealthy sensors (SYS_STATUS)")
-        self.action.request_home_position()
-        self.limits = self.v.limits() or DEFAULT_LIMITS
+        self._home()
+        self.limits = self._limits_and_params()
         self.transit, self.stream = planned_stream(self.m, self.plan,
                                                    self.v.state("preflight"), self.limits,
                                                    self.topics)
+
+    def _home(self) -> None:
+        """HOME_POSITION is the reference for heights (PX4's home z is the ground under the
+        take-off spot; it is not always 0); the horizontal frame stays the vehicle's local
+        NED, as the mission's [frame] origin_ned_m says."""
+        self.action.request_home_position()
+        if not self.tel.wait(lambda t: t.home_ned_m is not None, self.tel.clock.wall_s(2.0)):
+            self.topics.say("preflight: no HOME_POSITION: heights are taken from local z = 0",
+                            schemas.WARNING)
+            return
+        d = self.tel.use_home_height()
+        home = self.tel.home_ned_m
+        assert home is not None
+        self.topics.say(f"home at local NED ({home[0]:.2f}, {home[1]:.2f}, {d:.2f}) m: "
+                        "heights are from home; Return flies there")
+
+    def _limits_and_params(self) -> VehicleLimits:
+        """The per-axis limits to compile for; on PX4 also the takeoff floor and the
+        stream-loss failsafe (flight/preflight.py)."""
+        ident = self.tel.identity
+        if ident is None or ident.autopilot != protocol.MAV_AUTOPILOT_PX4:
+            return self.v.limits() or DEFAULT_LIMITS
+        params = Params(self.link, ident.sysid, ident.compid)
+        self.guard.params = params
+        dyn, unit = self.m.problem.dynamics, self.m.frame.m_per_unit
+        envelope = VehicleLimits(dyn.u_max * unit, dyn.v_max * unit)
+        limits = preflight.offboard_limits(params, envelope, self.topics) or DEFAULT_LIMITS
+        self.takeoff_alt_m = preflight.takeoff_height(params, self.m.frame.alt_m, self.guard,
+                                                      self.topics)
+        preflight.stream_loss_failsafe(params, self.failsafe_hold, self.guard, self.topics)
+        return limits
 
     def _arm(self) -> None:
         """Arm from a mode that allows it (a landed PX4 sits in LAND, which does not)."""
@@ -167,7 +216,7 @@ class _Flight:
 
     def _takeoff(self) -> None:
         self._enter("takeoff")
-        alt = self.m.frame.alt_m
+        alt = self.takeoff_alt_m
         r = self.v.confirmed(self.action.takeoff(alt), lambda t: t.state is not None
                              and t.state.pos_ned_m[2] < -0.1, 3.0)
         if not r.ok:
@@ -206,9 +255,13 @@ class _Flight:
 
     def _stay(self) -> None:
         self._enter("stay")
+        final = self.plan.states[-1]
+        self.off.set_hold(stay_point(final[[0, 2]], self.m.problem.target.box, self.m.frame),
+                          "stay")
         end = self.v.t0_s + self._compiled().duration_s + self.m.flight.stay_s
-        self.v.watch(lambda: self.tel.clock.now() >= end, self.m.flight.stay_s + 10.0, "stay",
-                     track=True)
+        # the hold is the autopilot's: the plan's tracking bound ends with the stream (the
+        # stay point is up to STAY_INSET_M from the plan's end); the verdict judges the stay
+        self.v.watch(lambda: self.tel.clock.now() >= end, self.m.flight.stay_s + 10.0, "stay")
 
     def _land_or_hold(self) -> None:
         if self.hold_at_end:

@@ -75,8 +75,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "--lockstep, --connect needs a vehicle started so")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4",
                    help="SITL persona (with --sitl)")
+    p.add_argument("--vehicle", choices=["px4", "ideal"], default="px4",
+                   help="SITL vehicle (with --sitl): px4, PX4's position controller and tilt "
+                   "lag (default), or ideal, the paper's stiff double integrator")
     p.add_argument("--log", default="out/flight.mcap", help="flight log (default out/flight.mcap)")
     p.add_argument("--hold", action="store_true", help="hold in the target instead of landing")
+    p.add_argument("--failsafe-hold", action="store_true",
+                   help="PX4: set the stream-loss failsafe COM_OBL_RC_ACT to Hold (5) for the "
+                   "flight and restore it after (PX4's default 0 returns home without RC)")
+    p.add_argument("--as-gcs", action="store_true",
+                   help="send the ground's heartbeat as a GCS (MAV_TYPE_GCS), so PX4's "
+                   "data-link-loss failsafe NAV_DLL_ACT watches this link; use only where "
+                   "ras-mav is the vehicle's only ground link")
     p.add_argument("--timeout", type=float, default=5.0,
                    help="heartbeat wait, s (default 5)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -118,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
             url, clock_rate = args.connect, 1.0 if args.lockstep else args.speed
         else:
             sitl, url = _start_sitl(mission, speed, args.autopilot, args.signing_key_file,
-                                    args.lockstep)
+                                    args.lockstep, args.vehicle)
             clock_rate = speed
         sitl_meta = sitl.options.to_metadata() if sitl is not None else None
         result, log_problem = _fly_logged(mission, plan, url, log, args, clock_rate, key,
@@ -214,6 +224,7 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
         try:
             wait_for_lock(link, args.timeout)
             result = fly(mission, plan, link, rec, hold=args.hold, speed=clock_rate,
+                         failsafe_hold=args.failsafe_hold, as_gcs=args.as_gcs,
                          progress=progress, heartbeat_timeout_s=args.timeout,
                          target_system=args.target_system)
             if isinstance(clock, LockstepClock):
@@ -303,16 +314,17 @@ def _attach(rec: Recorder, path: Path, data: bytes) -> None:
 
 
 def _start_sitl(mission: Mission, speed: float, autopilot: str,
-                key_file: str | None = None, lockstep: bool = False
+                key_file: str | None = None, lockstep: bool = False, vehicle: str = "px4"
                 ) -> tuple[SitlProcess, str]:
     """`python -m sim` at the mission's start (on the ground), sending to a fresh port."""
     port = free_udp_port()
-    options = SitlOptions.for_mission(mission, speed, autopilot)
+    options = SitlOptions.for_mission(mission, speed, autopilot, vehicle=vehicle)
     options.lockstep = lockstep
     extra = ("--signing-key-file", key_file) if key_file else ()
     sitl = SitlProcess(options, port, extra_args=extra).start()
     pace = "lockstep" if lockstep else f"speed {speed:g}"
-    print(f"sitl: started ({pace}, {autopilot}), link udpin:127.0.0.1:{port}")
+    print(f"sitl: started ({pace}, {autopilot}, {vehicle} vehicle), "
+          f"link udpin:127.0.0.1:{port}")
     return sitl, f"udpin:127.0.0.1:{port}"
 
 
