@@ -51,8 +51,11 @@ def logs(tmp_path_factory):
     mission = load_mission(mission_path)
     clip = d / "clip.mcap"
     truth = d / "clip.truth.csv"
+    # the ideal vehicle flies the doctored bang-bang plan as planned, so avoid fails first
+    # (PX4's controller overshoots its corners and fails u_bound before the box)
     record_flight(mission, axis_plan(mission, CLIP_WAYPOINTS), clip,
-                  SitlOptions.for_mission(mission, 5.0, airborne=True), stay_s=1.0, truth_csv=truth)
+                  SitlOptions.for_mission(mission, 5.0, airborne=True, vehicle="ideal"),
+                  stay_s=1.0, truth_csv=truth)
     return {"clean": clean, "clip": clip, "truth": truth, "dir": d}
 
 

@@ -221,7 +221,7 @@ def test_a_killed_worker_s_case_is_retried_once_no_case_lost(tmp_path):
 
 
 def test_resume_after_a_kill_runs_exactly_the_missing_cases(tmp_path):
-    spec = grid_spec(tmp_path, 18, 18, "resume")
+    spec = grid_spec(tmp_path, 40, 40, "resume")  # 1600 cases: more than a 2 s batch
     out = tmp_path / "out"
     proc = start_campaign(str(spec), "--out", str(out), "--workers", "2")
     try:
@@ -232,21 +232,21 @@ def test_resume_after_a_kill_runs_exactly_the_missing_cases(tmp_path):
     wait_for(lambda: not pool_workers(proc.pid), 10, "the workers to go")
     before = pq.read_table(out / "results.parquet").to_pylist()
     first = {p.name for p in parts(out)}
-    assert 0 < len(before) < 324
+    assert 0 < len(before) < 1600
     r = run_cli("campaign", str(spec), "--out", str(out), "--resume", "--json")
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
-    assert summary["ran"] == 324 - len(before) and summary["skipped"] == len(before)
+    assert summary["ran"] == 1600 - len(before) and summary["skipped"] == len(before)
     rows = pq.read_table(out / "results.parquet").to_pylist()
     ids = [row["case_id"] for row in rows]
-    assert len(ids) == 324 == len(set(ids))
+    assert len(ids) == 1600 == len(set(ids))
     assert first <= {p.name for p in parts(out)}  # what was saved stays as it was
     r = run_cli("campaign", str(spec), "--out", str(out), "--resume", "--json")
     assert r.returncode == 0 and json.loads(r.stdout)["ran"] == 0
 
 
 def test_ctrl_c_stops_cleanly_with_what_is_done_saved(tmp_path):
-    spec = grid_spec(tmp_path, 18, 18, "sigint")
+    spec = grid_spec(tmp_path, 40, 40, "sigint")  # 1600 cases: more than a 2 s batch
     out = tmp_path / "out"
     proc = start_campaign(str(spec), "--out", str(out), "--workers", "2")
     try:
@@ -263,7 +263,7 @@ def test_ctrl_c_stops_cleanly_with_what_is_done_saved(tmp_path):
     wait_for(lambda: not {p for p in children if Path(f"/proc/{p}").exists()}, 10,
              "every process of the campaign to end")
     rows = pq.read_table(out / "results.parquet").to_pylist()
-    assert 0 < len(rows) < 324 and len({r["case_id"] for r in rows}) == len(rows)
+    assert 0 < len(rows) < 1600 and len({r["case_id"] for r in rows}) == len(rows)
     assert (out / "report.html").exists()
 
 

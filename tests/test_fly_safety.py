@@ -164,7 +164,7 @@ class RefusingVehicle:
             mav.local_position_ned_send(boot_ms, 4.5, 4.5, 0.0, 0.0, 0.0, 0.0)
             while (msg := self.conn.recv_match(blocking=False)) is not None:
                 self._answer(msg)
-            time.sleep(0.05)
+            time.sleep(0.025)  # 40 Hz positions: the ground needs >= 20 Hz to stream
 
     def _answer(self, msg) -> None:
         mav, kind = self.conn.mav, msg.get_type()

@@ -47,7 +47,7 @@ def test_a_later_fly_removes_stale_temporary_logs(tmp_path):
     """, "framed.toml")
     r = run_fly(str(mission), "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--timeout",
                 "0.5", "--log", str(logs / "f.mcap"))
-    assert r.returncode == 2 and "no heartbeat" in r.stderr
+    assert r.returncode == 1 and "no heartbeat" in r.stderr  # no vehicle: the flight failed
     assert not stale.exists()
     assert fresh.exists() and live.exists() and other_log.exists() and not_ours.exists()
     left = sorted(p.name for p in logs.iterdir())

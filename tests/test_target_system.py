@@ -130,7 +130,9 @@ def test_two_autopilots_refused_then_target_system_flies(tmp_path, two_vehicles)
                                         "COMMAND_ACK"}
     lock = log.metadata["lock"]
     assert lock["vehicle_sysid"] == "1" and lock["target_system"] == "1"
-    assert lock["candidates"] == "1,42"
+    # with a target the lock takes system 1 at its first heartbeat: 42 is a candidate only
+    # if one of its heartbeats was read first (it sends at 40 Hz, but the order is the OS's)
+    assert lock["candidates"] in ("1", "1,42")
     # the flight counts until it ends, the log holds every frame until the link closes
     assert 100 < int(lock["foreign_frames"]) <= out["foreign_frames"]["42"] <= len(from42)
     assert lock["foreign_by_system"] == f"42:{lock['foreign_frames']}"

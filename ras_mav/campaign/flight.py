@@ -74,7 +74,7 @@ def timeless(relay: tuple[str, ...] | list[str]) -> bool:
     """Relay faults that hold in lockstep: loss, duplication, reordering (no times)."""
     if not relay:
         return True
-    from ras_mav.cli.relay import parse_faults
+    from ras_mav.relay import parse_faults
 
     return not any(f.delay_s or f.jitter_s or f.burst_rate_hz or f.outages
                    for f in parse_faults(list(relay)))
