@@ -20,7 +20,7 @@ from ras_mav.link import _protocol as protocol
 from ras_mav.link import schedule
 from ras_mav.link.action import Action, ActionResult
 from ras_mav.link.telemetry import Telemetry
-from ras_mav.link.transport import Link, MavFrame
+from ras_mav.link.transport import Link, MavFrame, Message
 from ras_mav.link.vehicle_clock import VehicleClock
 from ras_mav.setpoints import DEFAULT_TYPE_MASK, SetpointStream
 
@@ -43,6 +43,23 @@ class Sent:
 
 
 Feedback = Callable[[float, np.ndarray], np.ndarray]  # (stream t_s, planned pos) -> offset
+
+
+def _boot_ms(clock: VehicleClock) -> int:
+    """The vehicle's time in ms for time_boot_ms (0 while its clock is not known yet)."""
+    try:
+        return int(max(0.0, clock.now()) * 1000) & 0xFFFFFFFF
+    except Exception:
+        return 0
+
+
+def _position_target(link: Link, boot_ms: int, sysid: int, compid: int, type_mask: int,
+                     wire: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> Message:
+    """SET_POSITION_TARGET_LOCAL_NED for (wire position, vel, acc) in the local NED frame."""
+    return link._mav.set_position_target_local_ned_encode(
+        boot_ms, sysid, compid, protocol.MAV_FRAME_LOCAL_NED, type_mask,
+        float(wire[0]), float(wire[1]), float(wire[2]), float(vel[0]), float(vel[1]),
+        float(vel[2]), float(acc[0]), float(acc[1]), float(acc[2]), 0.0, 0.0)
 
 
 class Offboard:
@@ -130,17 +147,10 @@ class Offboard:
         ident = self.telemetry.identity
         if ident is None:
             return None
-        try:
-            boot_ms = int(max(0.0, self.clock.now()) * 1000) & 0xFFFFFFFF
-        except Exception:
-            boot_ms = 0
         p = pos + fb
         wire = p + np.array([0.0, 0.0, self.telemetry.home_d_m])  # heights are from home
-        msg = self.link._mav.set_position_target_local_ned_encode(
-            boot_ms, ident.sysid, ident.compid, protocol.MAV_FRAME_LOCAL_NED, type_mask,
-            float(wire[0]), float(wire[1]), float(wire[2]), float(vel[0]), float(vel[1]),
-            float(vel[2]), float(acc[0]), float(acc[1]), float(acc[2]), 0.0, 0.0)
-        frame = self.link.send(msg)
+        frame = self.link.send(_position_target(self.link, _boot_ms(self.clock), ident.sysid,
+                                                ident.compid, type_mask, wire, vel, acc))
         self.sent += 1
         if index >= 0:
             self.send_mono_ns.append(frame.t_mono_ns)

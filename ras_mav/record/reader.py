@@ -181,7 +181,7 @@ def _open_flight(path: Path) -> FlightLog:
     scan = _Scan(path)
     scan.walk(blob)
     try:
-        return scan.result()
+        return _flight_log(scan)
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
         what = f"field {exc}" if isinstance(exc, KeyError) else type(exc).__name__
         raise LogFormatError(f"{path}: not a ras-mav flight log: a message lacks or has a "
@@ -330,40 +330,42 @@ class _Scan:
         self.rows(m.channel_id).append((m.log_time, m.data))
         self.last_ns = m.log_time if self.last_ns is None else max(self.last_ns, m.log_time)
 
-    def result(self) -> FlightLog:
-        msgs = self.messages
-        frames = [LoggedFrame(
-            t_mono_ns=d["t_mono_ns"], direction=d["direction"], index=d["index"],
-            raw=a2b_base64(d["raw_b64"]), sysid=d["sysid"], compid=d["compid"],
-            seq=d["seq"], msgid=d["msgid"], name=d["name"], signed=d["signed"],
-            crc_ok=d["crc_ok"]) for d in _merged(msgs, schemas.MAVLINK_RX, schemas.MAVLINK_TX)]
-        plan = None
-        if schemas.ATTACH_PLAN in self.attachments:
-            try:
-                plan = Plan.from_dict(json.loads(self.attachments[schemas.ATTACH_PLAN]),
-                                      f"{self.path}:{schemas.ATTACH_PLAN}")
-            except (ValueError, Exception) as exc:
-                raise LogFormatError(f"{self.path}: attachment {schemas.ATTACH_PLAN} is not a plan "
-                                     f"({exc})") from None
-        mission = self.attachments.get(schemas.ATTACH_MISSION)
-        return FlightLog(
-            path=self.path,
-            frames=frames,
-            setpoints=_setpoints([m.data for m in msgs.get(schemas.SETPOINT, [])]),
-            states=_states([m.data for m in msgs.get(schemas.VEHICLE_STATE, [])]),
-            plan=plan,
-            mission_text=mission.decode("utf-8", "replace") if mission is not None else None,
-            checks=[m.data for m in msgs.get(schemas.CHECKS, [])],
-            logs=[m.data for m in msgs.get(schemas.LOG, [])],
-            phases=[(d["t_mono_ns"], d["phase"], d.get("detail", ""))
-                    for d in (m.data for m in msgs.get(schemas.PHASE, []))],
-            metadata=self.metadata,
-            attachments=self.attachments,
-            messages=msgs,
-            truncated=not self.footer,
-            truncated_after_ns=None if self.footer else self.last_ns,
-            chunks=self.chunks,
-        )
+
+def _flight_log(scan: _Scan) -> FlightLog:
+    """The scanned records as a FlightLog (a plan attachment that is not a plan is damage)."""
+    msgs = scan.messages
+    frames = [LoggedFrame(
+        t_mono_ns=d["t_mono_ns"], direction=d["direction"], index=d["index"],
+        raw=a2b_base64(d["raw_b64"]), sysid=d["sysid"], compid=d["compid"],
+        seq=d["seq"], msgid=d["msgid"], name=d["name"], signed=d["signed"],
+        crc_ok=d["crc_ok"]) for d in _merged(msgs, schemas.MAVLINK_RX, schemas.MAVLINK_TX)]
+    plan = None
+    if schemas.ATTACH_PLAN in scan.attachments:
+        try:
+            plan = Plan.from_dict(json.loads(scan.attachments[schemas.ATTACH_PLAN]),
+                                  f"{scan.path}:{schemas.ATTACH_PLAN}")
+        except (ValueError, Exception) as exc:
+            raise LogFormatError(f"{scan.path}: attachment {schemas.ATTACH_PLAN} is not a plan "
+                                 f"({exc})") from None
+    mission = scan.attachments.get(schemas.ATTACH_MISSION)
+    return FlightLog(
+        path=scan.path,
+        frames=frames,
+        setpoints=_setpoints([m.data for m in msgs.get(schemas.SETPOINT, [])]),
+        states=_states([m.data for m in msgs.get(schemas.VEHICLE_STATE, [])]),
+        plan=plan,
+        mission_text=mission.decode("utf-8", "replace") if mission is not None else None,
+        checks=[m.data for m in msgs.get(schemas.CHECKS, [])],
+        logs=[m.data for m in msgs.get(schemas.LOG, [])],
+        phases=[(d["t_mono_ns"], d["phase"], d.get("detail", ""))
+                for d in (m.data for m in msgs.get(schemas.PHASE, []))],
+        metadata=scan.metadata,
+        attachments=scan.attachments,
+        messages=msgs,
+        truncated=not scan.footer,
+        truncated_after_ns=None if scan.footer else scan.last_ns,
+        chunks=scan.chunks,
+    )
 
 
 class LazyTopics(Mapping[str, list[LoggedMessage]]):
