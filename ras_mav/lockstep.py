@@ -54,32 +54,120 @@ class _Waiter:
         return self.any_frame and self.since_ns < now_ns
 
 
-class LockstepClock:
+class _Participants:
+    """The clock's participants, which of them run or wait, and whose turn is next.
+
+    Every call is made with the clock's lock held."""
+
+    def __init__(self, first: threading.Thread) -> None:
+        self.order: dict[threading.Thread, int] = {first: 0}
+        self.running: set[threading.Thread] = {first}
+        self.waiting: dict[threading.Thread, _Waiter] = {}
+        self.ended: set[threading.Thread] = set()
+
+    def index(self, thread: threading.Thread) -> int:
+        """The order the thread joined the clock in (joining it now if new)."""
+        return self.order.setdefault(thread, len(self.order))
+
+    def block(self, me: threading.Thread, w: _Waiter, now_ns: int) -> None:
+        w.index = self.index(me)
+        w.since_ns = now_ns
+        self.running.discard(me)
+        self.waiting[me] = w
+
+    def unblock(self, me: threading.Thread, w: _Waiter) -> None:
+        """The thread runs again outside its turn (interrupted)."""
+        if self.waiting.get(me) is w:
+            del self.waiting[me]
+        self.running.add(me)
+
+    def end(self, me: threading.Thread) -> None:
+        self.running.discard(me)
+        self.ended.add(me)
+
+    def prune(self) -> None:
+        """Forget running threads that ended without telling the clock."""
+        self.running = {t for t in self.running if t.is_alive()}
+
+    def next_turn(self, now_ns: int) -> bool:
+        """Hand the turn to the waiter whose wait is over, earliest deadline first, then the
+        earliest joined; False if no wait is over."""
+        best = None
+        for thread, w in self.waiting.items():
+            if w.ready(now_ns, self.ended):
+                key = (min(w.deadline_ns, now_ns), w.index)
+                if best is None or key < best[0]:
+                    best = (key, thread, w)
+        if best is None:
+            return False
+        _, thread, w = best
+        del self.waiting[thread]
+        self.running.add(thread)
+        w.go.set()
+        return True
+
+    def release_all(self) -> None:
+        for w in self.waiting.values():
+            w.go.set()
+        self.waiting.clear()
+
+
+class _LockStatus:
+    """Whether lockstep started, failed, or went free-running (for the link and the log)."""
+
+    def __init__(self) -> None:
+        self._locked = threading.Event()
+        self.driven = True  # False: free-running on the wall clock (the vehicle went silent)
+        self.state = "waiting for the vehicle's first step marker"
+        self.failure: str | None = None  # why lockstep could not start
+
+    def fail(self, reason: str) -> None:
+        """Lockstep cannot start (the vehicle refused it)."""
+        self.failure = reason
+        self.state = f"failed: {reason}"
+        self._locked.set()
+
+    def wait_locked(self, timeout_s: float) -> bool:
+        """Wait (wall time; before the flight starts) for the first marker; True if locked."""
+        return self._locked.wait(timeout_s) and self.failure is None
+
+    def free_run(self, reason: str) -> None:
+        """The vehicle stopped answering: from now on frames advance on the wall clock, so
+        that the flight's timeouts (link loss) still fire."""
+        self.driven = False
+        self.state = f"free-running on the wall clock: {reason}"
+
+
+def _member(cv: threading.Condition, members: _Participants, target: Callable[[], None],
+            w: _Waiter) -> None:
+    """A participant thread's body: wait for the first turn, run, then tell the clock."""
+    w.go.wait()
+    me = threading.current_thread()
+    try:
+        target()
+    finally:
+        with cv:
+            members.end(me)
+            cv.notify_all()
+
+
+class LockstepClock(_LockStatus):
     """A Clock (ras_mav/clock.py) driven by the lockstep SITL's step markers."""
 
     def __init__(self, frame_ms: int = FRAME_MS) -> None:
         if not 1 <= frame_ms <= 1000:
             raise ValueError(f"lockstep frame must be 1-1000 ms, found {frame_ms}")
+        super().__init__()
         self.frame_ms = int(frame_ms)
         self._cv = threading.Condition(threading.Lock())
         self._t_ns = 0
         self._unix0_s = time.time()
-        self._order: dict[threading.Thread, int] = {}
-        self._running: set[threading.Thread] = set()
-        self._waiting: dict[threading.Thread, _Waiter] = {}
-        self._ended: set[threading.Thread] = set()
-        self._locked = threading.Event()
+        self._members = _Participants(threading.current_thread())
         self.closed = False
-        self.driven = True  # False: free-running on the wall clock (the vehicle went silent)
-        self.state = "waiting for the vehicle's first step marker"
-        self.failure: str | None = None  # why lockstep could not start
         self.frames = 0
         self.resends = 0  # grants sent again (no marker within the resend time)
         self.wall_ground_s = 0.0  # wall time the ground's threads took (settling)
         self.wall_vehicle_s = 0.0  # wall time from a grant to its marker
-        me = threading.current_thread()
-        self._order[me] = 0
-        self._running.add(me)
 
     # -- time ----------------------------------------------------------------------------
     def monotonic_ns(self) -> int:
@@ -128,35 +216,25 @@ class LockstepClock:
             cond.acquire()
 
     def join(self, thread: threading.Thread, timeout_s: float) -> None:
-        if self.closed or thread not in self._order:
+        if self.closed or thread not in self._members.order:
             thread.join(max(0.0, timeout_s))
-        elif thread.is_alive() and thread not in self._ended and timeout_s > 0:
+        elif thread.is_alive() and thread not in self._members.ended and timeout_s > 0:
             self._block(_Waiter(0, 0, self._t_ns + _ns(timeout_s), thread=thread))
 
     def start_thread(self, target: Callable[[], None], name: str) -> threading.Thread:
         """A participant: it first runs when the driver gives it the turn (at once if the
         clock is closed)."""
         w = _Waiter(0, self._t_ns, self._t_ns)
-        thread = threading.Thread(target=self._member, args=(target, w), name=name, daemon=True)
+        thread = threading.Thread(target=_member,
+                                  args=(self._cv, self._members, target, w), name=name, daemon=True)
         with self._cv:
-            w.index = self._order.setdefault(thread, len(self._order))
+            w.index = self._members.index(thread)
             if self.closed:
                 w.go.set()
             else:
-                self._waiting[thread] = w
+                self._members.waiting[thread] = w
         thread.start()
         return thread
-
-    def _member(self, target: Callable[[], None], w: _Waiter) -> None:
-        w.go.wait()
-        me = threading.current_thread()
-        try:
-            target()
-        finally:
-            with self._cv:
-                self._running.discard(me)
-                self._ended.add(me)
-                self._cv.notify_all()
 
     def _block(self, w: _Waiter) -> None:
         """Wait (this thread, a participant) until the driver hands it the turn again."""
@@ -164,18 +242,13 @@ class LockstepClock:
         with self._cv:
             if self.closed:
                 return
-            w.index = self._order.setdefault(me, len(self._order))
-            w.since_ns = self._t_ns
-            self._running.discard(me)
-            self._waiting[me] = w
+            self._members.block(me, w, self._t_ns)
             self._cv.notify_all()
         try:
             w.go.wait()
         except BaseException:  # Ctrl-C in the main thread: it runs again, outside the clock
             with self._cv:
-                if self._waiting.get(me) is w:
-                    del self._waiting[me]
-                self._running.add(me)
+                self._members.unblock(me, w)
             raise
 
     # -- the driver (the link's reader thread) -------------------------------------------
@@ -185,22 +258,6 @@ class LockstepClock:
             self._t_ns = max(self._t_ns, t_ms * 1_000_000)
             self.state = "lockstep"
         self._locked.set()
-
-    def fail(self, reason: str) -> None:
-        """Lockstep cannot start (the vehicle refused it)."""
-        self.failure = reason
-        self.state = f"failed: {reason}"
-        self._locked.set()
-
-    def wait_locked(self, timeout_s: float) -> bool:
-        """Wait (wall time; before the flight starts) for the first marker; True if locked."""
-        return self._locked.wait(timeout_s) and self.failure is None
-
-    def free_run(self, reason: str) -> None:
-        """The vehicle stopped answering: from now on frames advance on the wall clock, so
-        that the flight's timeouts (link loss) still fire."""
-        self.driven = False
-        self.state = f"free-running on the wall clock: {reason}"
 
     def advance_to(self, t_ms: int) -> None:
         with self._cv:
@@ -212,32 +269,20 @@ class LockstepClock:
         of them wait on the clock for a later frame; False if stopped first."""
         with self._cv:
             while True:
-                while self._running:
+                while self._members.running:
                     if stop.is_set() or self.closed:
                         return False
                     if not self._cv.wait(_SETTLE_POLL_S):
-                        self._running = {t for t in self._running if t.is_alive()}
+                        self._members.prune()
                 if stop.is_set() or self.closed:
                     return False
-                now, best = self._t_ns, None
-                for thread, w in self._waiting.items():
-                    if w.ready(now, self._ended):
-                        key = (min(w.deadline_ns, now), w.index)
-                        if best is None or key < best[0]:
-                            best = (key, thread, w)
-                if best is None:
+                if not self._members.next_turn(self._t_ns):
                     return True
-                _, thread, w = best
-                del self._waiting[thread]
-                self._running.add(thread)
-                w.go.set()
 
     def close(self) -> None:
         """End lockstep: every waiting participant returns, later waits use the wall."""
         with self._cv:
             self.closed = True
-            for w in self._waiting.values():
-                w.go.set()
-            self._waiting.clear()
+            self._members.release_all()
             self._cv.notify_all()
         self._locked.set()
