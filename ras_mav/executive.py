@@ -17,32 +17,28 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ras_mav.flight import preflight
+from ras_mav.flight import arming, ending, preflight, setup
+from ras_mav.flight.arming import refused as _refused
+from ras_mav.flight.conclusion import conclude
 from ras_mav.flight.follower import PathFollower
-from ras_mav.flight.result import FlightResult, concluded
+from ras_mav.flight.result import FlightResult
 from ras_mav.flight.topics import FlightTopics, progress_line
-from ras_mav.flight.transit_phase import arming_mode, planned_stream, replanned_if_drifted
+from ras_mav.flight.transit_phase import planned_stream, replanned_if_drifted
 from ras_mav.flight.vehicle import Vehicle
-from ras_mav.flight.verdict import judge_flight
 from ras_mav.flight.watchdog import Abort
-from ras_mav.link import _protocol as protocol
-from ras_mav.link.action import ActionResult
 from ras_mav.link.heartbeat import GcsHeartbeat
-from ras_mav.link.params import Params
 from ras_mav.link.telemetry import VehicleState
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
 from ras_mav.plan import Plan
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
-from ras_mav.setpoints import SetpointStream, VehicleLimits
+from ras_mav.setpoints import SetpointStream
 from ras_mav.trajectory import stay_point
 from ras_mav.transit import Transit
-from ras_mav.verify import Verdict
 
 __all__ = ["Abort", "FlightResult", "fly"]
 
-DEFAULT_LIMITS = VehicleLimits(1.0, 1.0)  # when the vehicle does not report its own
 STREAM_LEAD_S = 0.1  # vehicle seconds between scheduling a stream and its first setpoint
 
 
@@ -60,41 +56,9 @@ def fly(mission: Mission, plan: Plan, link: Link, recorder: Recorder, *, hold: b
     return flight.run()
 
 
-def _refused(what: str, r: ActionResult) -> Abort:
-    return Abort(f"vehicle refused {what}: {r.result.lower().replace('_', ' ')}")
-
-
 def _level_at(alt_m: float) -> Callable[[VehicleState], bool]:
     """Climbed to alt_m above home (within 0.15 m) and no longer climbing."""
     return lambda st: abs(st.pos_ned_m[2] + alt_m) < 0.15 and abs(st.vel_ned_mps[2]) < 0.2
-
-
-def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopics,
-                   v: Vehicle) -> Verdict | None:
-    """The one flown verdict on the recorded states, written to the log's /check/results."""
-    verdict = judge_flight(m, topics.states, v.t0_s, s.duration_s + m.flight.stay_s,
-                           plan.tau_s * s.stretch, stretch=s.stretch,
-                           max_track_error_m=v.watchdog.max_track_error_m)
-    if verdict is not None:
-        topics.flown_verdict(verdict)
-    return verdict
-
-
-def _conclude(f: _Flight, completed: bool, reason: str, interrupted: bool) -> FlightResult:
-    """After the flight: the outcome and the flown verdict recorded (a flight that never
-    streamed is "not flown" and gets no verdict), and the FlightResult."""
-    f.topics.outcome(f.streamed, completed, reason)
-    verdict = None
-    if f.stream is not None and f.streamed:
-        verdict = _flown_verdict(f.m, f.plan, f.stream, f.topics, f.v)
-    ok, reason = concluded(completed, reason, verdict)
-    persona = f.tel.identity.persona if f.tel.identity else ""
-    states, t0 = f.topics.states, f.v.t0_s
-    flight_s = max(0.0, states[-1].t_s - t0) if states and f.stream else 0.0
-    return FlightResult(ok, completed, reason, verdict, f.stream, persona,
-                        f.v.watchdog.max_track_error_m, f.off.skipped,
-                        list(f.off.send_mono_ns), flight_s, interrupted,
-                        foreign_frames=f.tel.lock.foreign(), flown=f.streamed)
 
 
 class _Flight:
@@ -110,7 +74,7 @@ class _Flight:
                          tick=self._tick, target_system=target_system)
         self.tel, self.action, self.off = self.v.tel, self.v.action, self.v.off
         self.phase = "connect"
-        self.limits = DEFAULT_LIMITS
+        self.limits = setup.DEFAULT_LIMITS
         self.stream: SetpointStream | None = None
         self.transit: Transit | None = None
         self.streamed = False  # the stream (transit, then plan) began: the vehicle flew
@@ -146,7 +110,8 @@ class _Flight:
                 self.guard.restore(self.topics)
             heartbeat.stop()
             self.v.close()
-        return _conclude(self, completed, reason, interrupted)
+        return conclude(self.m, self.plan, self.topics, self.v, self.stream, self.streamed,
+                        completed, reason, interrupted)
 
     # -- the phases ----------------------------------------------------------------------
     def _connect(self) -> None:
@@ -164,55 +129,15 @@ class _Flight:
             raise Abort("preflight: no position estimate (LOCAL_POSITION_NED) within 5 s")
         if self.tel.sensors_ok is False:
             raise Abort("preflight: the vehicle reports unhealthy sensors (SYS_STATUS)")
-        self._home()
-        self.limits = self._limits_and_params()
+        setup.use_home(self.v, self.topics)
+        self.limits, self.takeoff_alt_m = setup.limits_and_params(
+            self.link, self.v, self.m, self.guard, self.failsafe_hold, self.topics)
         self.transit, self.stream = planned_stream(self.m, self.plan,
                                                    self.v.state("preflight"), self.limits,
                                                    self.topics)
 
-    def _home(self) -> None:
-        """HOME_POSITION is the reference for heights (PX4's home z is the ground under the
-        take-off spot; it is not always 0); the horizontal frame stays the vehicle's local
-        NED, as the mission's [frame] origin_ned_m says."""
-        self.action.request_home_position()
-        if not self.tel.wait(lambda t: t.home_ned_m is not None, self.tel.clock.wall_s(2.0)):
-            self.topics.say("preflight: no HOME_POSITION: heights are taken from local z = 0",
-                            schemas.WARNING)
-            return
-        d = self.tel.use_home_height()
-        home = self.tel.home_ned_m
-        assert home is not None
-        self.topics.say(f"home at local NED ({home[0]:.2f}, {home[1]:.2f}, {d:.2f}) m: "
-                        "heights are from home; Return flies there")
-
-    def _limits_and_params(self) -> VehicleLimits:
-        """The per-axis limits to compile for; on PX4 also the takeoff floor and the
-        stream-loss failsafe (flight/preflight.py)."""
-        ident = self.tel.identity
-        if ident is None or ident.autopilot != protocol.MAV_AUTOPILOT_PX4:
-            return self.v.limits() or DEFAULT_LIMITS
-        params = Params(self.link, ident.sysid, ident.compid)
-        self.guard.params = params
-        dyn, unit = self.m.problem.dynamics, self.m.frame.m_per_unit
-        envelope = VehicleLimits(dyn.u_max * unit, dyn.v_max * unit)
-        limits = preflight.offboard_limits(params, envelope, self.topics) or DEFAULT_LIMITS
-        self.takeoff_alt_m = preflight.takeoff_height(params, self.m.frame.alt_m, self.guard,
-                                                      self.topics)
-        preflight.stream_loss_failsafe(params, self.failsafe_hold, self.guard, self.topics)
-        return limits
-
     def _arm(self) -> None:
-        """Arm from a mode that allows it (a landed PX4 sits in LAND, which does not)."""
-        want, was = arming_mode(self.tel.modes), self.tel.mode
-        if was != want:
-            r = self.action.set_mode(want)
-            if not r.ok:
-                raise _refused(f"mode {want} (to arm in)", r)
-            self.topics.say(f"mode {was or '?'} -> {want}, a mode that allows arming")
-        self._enter("arm")
-        r = self.v.confirmed(self.action.arm(), lambda t: t.armed, 2.0)
-        if not r.ok:
-            raise _refused("to arm", r)
+        arming.arm(self.v, self.topics, self._enter)
 
     def _takeoff(self) -> None:
         self._enter("takeoff")
@@ -264,18 +189,7 @@ class _Flight:
         self.v.watch(lambda: self.tel.clock.now() >= end, self.m.flight.stay_s + 10.0, "stay")
 
     def _land_or_hold(self) -> None:
-        if self.hold_at_end:
-            self._enter("hold")
-            self.topics.say(f"holding ({self.action.hold()})")
-            return
-        self._enter("land")
-        r = self.action.land()
-        if not r.ok:
-            self.topics.say(f"land: {r}", schemas.WARNING)
-            return
-        self.v.land_and_disarm()
-        self._enter("done")
-        self.topics.say("landed and disarmed")
+        ending.land_or_hold(self.v, self.topics, self.hold_at_end, self._enter)
 
     def _safe_hold(self, land: bool) -> None:
         self._enter("abort")

@@ -1,0 +1,50 @@
+"""Preflight's vehicle setup: the home height, and the limits (and on PX4 the parameters)
+the flight is compiled and flown with."""
+
+from __future__ import annotations
+
+from ras_mav.flight import preflight
+from ras_mav.flight.topics import FlightTopics
+from ras_mav.flight.vehicle import Vehicle
+from ras_mav.link import _protocol as protocol
+from ras_mav.link.params import Params
+from ras_mav.link.transport import Link
+from ras_mav.mission import Mission
+from ras_mav.record import schemas
+from ras_mav.setpoints import VehicleLimits
+
+DEFAULT_LIMITS = VehicleLimits(1.0, 1.0)  # when the vehicle does not report its own
+
+
+def use_home(v: Vehicle, topics: FlightTopics) -> None:
+    """HOME_POSITION is the reference for heights (PX4's home z is the ground under the
+    take-off spot; it is not always 0); the horizontal frame stays the vehicle's local
+    NED, as the mission's [frame] origin_ned_m says."""
+    tel = v.tel
+    v.action.request_home_position()
+    if not tel.wait(lambda t: t.home_ned_m is not None, tel.clock.wall_s(2.0)):
+        topics.say("preflight: no HOME_POSITION: heights are taken from local z = 0",
+                   schemas.WARNING)
+        return
+    d = tel.use_home_height()
+    home = tel.home_ned_m
+    assert home is not None
+    topics.say(f"home at local NED ({home[0]:.2f}, {home[1]:.2f}, {d:.2f}) m: "
+               "heights are from home; Return flies there")
+
+
+def limits_and_params(link: Link, v: Vehicle, m: Mission, guard: preflight.ParamGuard,
+                      failsafe_hold: bool, topics: FlightTopics) -> tuple[VehicleLimits, float]:
+    """The per-axis limits to compile for and the takeoff height; on PX4 also the takeoff
+    floor and the stream-loss failsafe (flight/preflight.py)."""
+    ident = v.tel.identity
+    if ident is None or ident.autopilot != protocol.MAV_AUTOPILOT_PX4:
+        return v.limits() or DEFAULT_LIMITS, m.frame.alt_m
+    params = Params(link, ident.sysid, ident.compid)
+    guard.params = params
+    dyn, unit = m.problem.dynamics, m.frame.m_per_unit
+    envelope = VehicleLimits(dyn.u_max * unit, dyn.v_max * unit)
+    limits = preflight.offboard_limits(params, envelope, topics) or DEFAULT_LIMITS
+    takeoff_alt_m = preflight.takeoff_height(params, m.frame.alt_m, guard, topics)
+    preflight.stream_loss_failsafe(params, failsafe_hold, guard, topics)
+    return limits, takeoff_alt_m
