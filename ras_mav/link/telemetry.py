@@ -20,6 +20,7 @@ import numpy as np
 from ras_mav.errors import LinkError, NoVehicleError
 from ras_mav.link import _protocol as protocol
 from ras_mav.link.lock import Identity, VehicleLock, is_autopilot, window_s
+from ras_mav.link.param_read import limit_param_names, param_id, read_param
 from ras_mav.link.transport import Link, MavFrame
 from ras_mav.link.vehicle_clock import VehicleClock
 
@@ -69,8 +70,7 @@ class Telemetry:
         self.clock = clock or VehicleClock(clock=link.clock)
         self.lock = VehicleLock(target_system)
         self.identity: Identity | None = None  # set by wait_heartbeat, from the lock
-        self._on_foreign = on_foreign
-        self._told: set[int] = set()  # foreign systems already reported
+        self._foreign = _ForeignReport(on_foreign)
         self._last_vehicle_ns: int | None = None  # ground time of the vehicle's last frame
         self.modes = protocol.PX4_MODES
         self._on_state = on_state
@@ -150,46 +150,24 @@ class Telemetry:
         """Lock onto the vehicle (link/lock.py): its first heartbeat (the target system's if
         one was given) within timeout_s, then, without a target, one heartbeat period more
         to hear any other autopilot. LinkError if none; VehiclesError if several."""
-        lock = self.lock
-        if not self.wait(lambda t: lock.ready, timeout_s):
-            # nobody at all: the flight failed (exit 1); only others: a wrong --target-system
-            error = LinkError if lock.candidates else NoVehicleError
-            raise error(f"{self.link.url}: {lock.missing()} within {timeout_s:g} s")
-        if lock.target_system is None and lock.first_candidate_mono_ns is not None:
-            self.link.clock.sleep_until(lock.first_candidate_mono_ns / 1e9
-                                        + window_s(self.clock.rate))
-        ident = lock.decide(self.link.url)
+        ident = _decided(self, timeout_s)
         with self._cond:
             self.modes = protocol.mode_map(ident.autopilot)
-            hb = lock.last_heartbeat.get(ident.sysid)
+            hb = self.lock.last_heartbeat.get(ident.sysid)
             if hb is not None:
-                self._heartbeat(hb)
+                _apply_heartbeat(self._latest, hb, self.modes)
             self.identity = ident
             self._cond.notify_all()
         return ident
 
     def request_param(self, name: str, timeout_s: float = 1.5) -> float | None:
         ident = self.identity
-        if ident is None:
-            return None
-        for _ in range(2):
-            frame = self.link.wait_for(
-                lambda f: f.name == "PARAM_VALUE" and f.sysid == ident.sysid
-                and _param_id(f.msg.param_id) == name,
-                timeout_s, send=self.link._mav.param_request_read_encode(
-                    ident.sysid, ident.compid, name.encode("ascii"), -1))
-            if frame is not None:
-                return float(frame.msg.param_value)
-        return None
+        return None if ident is None else read_param(self.link, ident, name, timeout_s)
 
     def request_limits(self) -> tuple[float, float] | None:
         """The vehicle's horizontal (accel m/s², speed m/s) per-axis limits from its
         parameters (PX4 MPC_ACC_HOR, MPC_XY_VEL_MAX; ArduPilot WPNAV_*, in cm), or None."""
-        ident = self.identity
-        autopilot = ident.autopilot if ident is not None else protocol.MAV_AUTOPILOT_PX4
-        accel_name, speed_name = protocol.LIMIT_PARAMS.get(autopilot,
-                                                    protocol.LIMIT_PARAMS[protocol.MAV_AUTOPILOT_PX4])
-        scale = protocol.LIMIT_PARAM_SCALE.get(autopilot, 1.0)
+        accel_name, speed_name, scale = limit_param_names(self.identity)
         accel, speed = self.request_param(accel_name), self.request_param(speed_name)
         if accel is None or speed is None:
             return None
@@ -212,50 +190,76 @@ class Telemetry:
         if name == "HEARTBEAT":
             if not is_autopilot(msg) or frame.compid != ident.compid:
                 return
-            self._heartbeat(msg)
+            _apply_heartbeat(latest, msg, self.modes)
         elif name == "LOCAL_POSITION_NED":
-            t_s = msg.time_boot_ms / 1000.0
-            self.clock.add(frame.t_mono_ns / 1e9, t_s)
-            st = VehicleState(t_s, frame.t_mono_ns, np.array([msg.x, msg.y, msg.z - self.home_d_m]),
-                              np.array([msg.vx, msg.vy, msg.vz]), latest.armed, latest.mode,
-                              latest.landed)
-            latest.state = st
+            self.clock.add(frame.t_mono_ns / 1e9, msg.time_boot_ms / 1000.0)
+            st = latest.state = _state_of(frame, latest, self.home_d_m)
             if self._on_state is not None:
                 self._on_state(st)
-        elif name == "EXTENDED_SYS_STATE":
-            latest.landed = msg.landed_state == protocol.LANDED_ON_GROUND
-        elif name == "SYS_STATUS":
-            need = protocol.SENSOR_GPS
-            present = msg.onboard_control_sensors_present
-            health = msg.onboard_control_sensors_health
-            prearm = protocol.SENSOR_PREARM_CHECK
-            latest.sensors_ok = bool(health & need) and (
-                not present & prearm or bool(health & prearm))
-        elif name == "HOME_POSITION":
-            latest.home_alt_m = msg.altitude / 1000.0
-            latest.home_ned_m = np.array([msg.x, msg.y, msg.z], dtype=float)
-        elif name == "PARAM_VALUE":
-            latest.params[_param_id(msg.param_id)] = float(msg.param_value)
-        elif name == "STATUSTEXT" and self._on_text is not None:
+        else:
+            _apply_status(latest, name, msg)
+        if name == "STATUSTEXT" and self._on_text is not None:
             text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else msg.text
             self._on_text(text.rstrip("\x00"), int(msg.severity))
         with self._cond:
             self._cond.notify_all()
 
-    def _heartbeat(self, msg: Any) -> None:
-        latest = self._latest
-        latest.armed = bool(msg.base_mode & protocol.MAV_MODE_FLAG_SAFETY_ARMED)
-        latest.custom_mode = msg.custom_mode
-        latest.mode = self.modes.name_of(msg.custom_mode)
 
-    def _foreign(self, frame: MavFrame) -> None:
-        """A frame of another system: ignored (the lock counts it); the first of each such
-        system after the lock is reported."""
-        if frame.crc_ok and frame.sysid not in self._told and self._on_foreign is not None:
-            self._told.add(frame.sysid)
-            self._on_foreign(frame)
+class _ForeignReport:
+    """A frame of another system: ignored (the lock counts it); the first of each such
+    system after the lock is reported."""
+
+    def __init__(self, on_foreign: Callable[[MavFrame], None] | None) -> None:
+        self.on_foreign = on_foreign
+        self.told: set[int] = set()  # foreign systems already reported
+
+    def __call__(self, frame: MavFrame) -> None:
+        if frame.crc_ok and frame.sysid not in self.told and self.on_foreign is not None:
+            self.told.add(frame.sysid)
+            self.on_foreign(frame)
 
 
-def _param_id(raw: object) -> str:
-    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
-    return text.rstrip("\x00")
+def _decided(tel: Telemetry, timeout_s: float) -> Identity:
+    """The lock's decision: wait for a candidate (LinkError / NoVehicleError if none), then,
+    without a target system, one heartbeat period more to hear any other autopilot."""
+    lock = tel.lock
+    if not tel.wait(lambda t: lock.ready, timeout_s):
+        # nobody at all: the flight failed (exit 1); only others: a wrong --target-system
+        error = LinkError if lock.candidates else NoVehicleError
+        raise error(f"{tel.link.url}: {lock.missing()} within {timeout_s:g} s")
+    if lock.target_system is None and lock.first_candidate_mono_ns is not None:
+        tel.link.clock.sleep_until(lock.first_candidate_mono_ns / 1e9 + window_s(tel.clock.rate))
+    return lock.decide(tel.link.url)
+
+
+def _apply_heartbeat(latest: _Latest, msg: Any, modes: protocol.ModeMap) -> None:
+    latest.armed = bool(msg.base_mode & protocol.MAV_MODE_FLAG_SAFETY_ARMED)
+    latest.custom_mode = msg.custom_mode
+    latest.mode = modes.name_of(msg.custom_mode)
+
+
+def _state_of(frame: MavFrame, latest: _Latest, home_d_m: float) -> VehicleState:
+    """A LOCAL_POSITION_NED frame as the VehicleState, heights from home."""
+    msg = frame.msg
+    return VehicleState(msg.time_boot_ms / 1000.0, frame.t_mono_ns,
+                        np.array([msg.x, msg.y, msg.z - home_d_m]),
+                        np.array([msg.vx, msg.vy, msg.vz]), latest.armed, latest.mode,
+                        latest.landed)
+
+
+def _apply_status(latest: _Latest, name: str, msg: Any) -> None:
+    """The vehicle's status messages (landed, sensor health, home, parameters) into latest."""
+    if name == "EXTENDED_SYS_STATE":
+        latest.landed = msg.landed_state == protocol.LANDED_ON_GROUND
+    elif name == "SYS_STATUS":
+        need = protocol.SENSOR_GPS
+        present = msg.onboard_control_sensors_present
+        health = msg.onboard_control_sensors_health
+        prearm = protocol.SENSOR_PREARM_CHECK
+        latest.sensors_ok = bool(health & need) and (
+            not present & prearm or bool(health & prearm))
+    elif name == "HOME_POSITION":
+        latest.home_alt_m = msg.altitude / 1000.0
+        latest.home_ned_m = np.array([msg.x, msg.y, msg.z], dtype=float)
+    elif name == "PARAM_VALUE":
+        latest.params[param_id(msg.param_id)] = float(msg.param_value)
