@@ -16,6 +16,8 @@ from collections.abc import Callable
 import numpy as np
 
 from ras_mav.flight.follower import PathFollower
+from ras_mav.flight.replan import replan_config
+from ras_mav.flight.replanning import ReplanningStream
 from ras_mav.flight.result import FlightResult, concluded
 from ras_mav.flight.topics import FlightTopics, progress_line
 from ras_mav.flight.vehicle import Vehicle
@@ -27,6 +29,7 @@ from ras_mav.link.telemetry import VehicleState
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
 from ras_mav.plan import Plan
+from ras_mav.planning.robust import budget_for
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
 from ras_mav.setpoints import SetpointStream, VehicleLimits
@@ -90,6 +93,8 @@ class _Flight:
         self.phase = "connect"
         self.limits = DEFAULT_LIMITS
         self.stream: SetpointStream | None = None
+        self.budget = budget_for(mission)
+        self.replans = 0
 
     def run(self) -> FlightResult:
         self.topics.plan_side(self.m, self.plan, self.link.url)
@@ -144,8 +149,13 @@ class _Flight:
             raise Abort("preflight: the vehicle reports unhealthy sensors (SYS_STATUS)")
         self.action.request_home_position()
         self.limits = self.v.limits() or DEFAULT_LIMITS
+        self.budget = budget_for(self.m, self.limits.accel_max_mps2)
+        if not self.budget.feasible:
+            raise Abort(f"preflight: cannot hold the spec: {self.budget.why}")
+        for line in self.budget.lines():
+            self.topics.say(line)
         self.stream = compile_with_headroom(self.plan, self.m.frame, self.limits,
-                                            self.m.flight.headroom)
+                                            self.budget.headroom)
         self.topics.stream(self.stream.to_dict())
         for note in self.stream.notes:
             self.topics.say(note, schemas.WARNING)
@@ -190,7 +200,17 @@ class _Flight:
         stream = self._compiled()
         self._enter("stream")
         self.v.follow(PathFollower(stream), self.tel.clock.now() + STREAM_LEAD_S)
-        self.v.stream(stream, self.v.t0_s, "stream", 10.0, self.v.correction)
+        if not self.budget.robust:
+            self.v.stream(stream, self.v.t0_s, "stream", 10.0, self.v.correction)
+            return
+        cfg = replan_config(self.budget, self.limits.accel_max_mps2)
+        self.topics.say(cfg.describe())
+        flight = ReplanningStream(self.m, self.budget, self.limits, cfg, self.v, self.topics)
+        try:
+            flight.fly(stream)
+        finally:
+            self.stream = flight.flown or stream
+            self.replans = len(flight.history_s)
 
     def _stay(self) -> None:
         self._enter("stay")
