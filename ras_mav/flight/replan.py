@@ -34,21 +34,22 @@ from ras_mav.mission import Mission
 from ras_mav.model import DoubleIntegrator, Problem
 from ras_mav.plan import Plan
 from ras_mav.planning import registry
-from ras_mav.planning.base import StopCondition
+from ras_mav.planning.base import PlanStatus, StopCondition
 from ras_mav.planning.robust import Budget
 from ras_mav.planning.settle import retag_reach, settle_problem
 from ras_mav.setpoints import SetpointStream, VehicleLimits
 
 DRIFT_FLOOR_M = 0.1  # never replan for less drift than this (calm air has a zero tube)
 CLEARANCE_SHARE = 0.5  # replan when the clearance falls below this share of the margin
-ABORT_DRIFT_FACTOR = 3.0  # abort beyond this many drift thresholds
+ABORT_DRIFT_FACTOR = 2.0  # abort beyond this many drift thresholds
 MIN_INTERVAL_S = 1.0  # vehicle seconds between replans
 MAX_BURST, BURST_WINDOW_S = 4, 8.0  # more replans than this within the window: abort
-LEAD_S = 0.15  # vehicle seconds from the decision to the first new setpoint
+LEAD_S = 0.15  # vehicle seconds from the decision to the first new setpoint, plus
+LEAD_WALL_S = 0.05  # ground seconds (planning, scheduling), times the vehicle clock's rate
 BLEND_SHARE = 0.25  # of the headroom's acceleration, for the splice's offset
 BLEND_MIN_S, BLEND_MAX_S = 0.5, 5.0
 PLANNER = "route-lp"
-PLANNING_LIMIT_S = 1.0
+PLANNING_LIMIT_S = 0.25  # ground seconds; a time-out skips this replan (the next may do)
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,11 @@ class ReplanConfig:
     max_burst: int = MAX_BURST
     burst_window_s: float = BURST_WINDOW_S
     lead_s: float = LEAD_S
+    lead_wall_s: float = LEAD_WALL_S
+
+    def lead_at(self, rate: float) -> float:
+        """Vehicle seconds from a decision to the new stream's first setpoint."""
+        return self.lead_s + rate * self.lead_wall_s
 
     def describe(self) -> str:
         return (f"replan when the path error exceeds {self.drift_m:.3f} m or a box is nearer "
@@ -114,6 +120,11 @@ def clearance_m(mission: Mission, pos_ned_m: np.ndarray) -> float:
     return d * mission.frame.m_per_unit
 
 
+def _full_authority(problem: Problem, mission_problem: Problem) -> Problem:
+    return replace(problem, dynamics=replace(problem.dynamics,
+                                             u_max=0.999 * mission_problem.dynamics.u_max))
+
+
 @dataclass(frozen=True)
 class Splice:
     stream: SetpointStream  # the old stream up to start_index, then the new plan
@@ -158,35 +169,59 @@ def replan_problem(mission: Mission, budget: Budget, x0: np.ndarray,
     return settle_problem(problem, mission.settle_margin)
 
 
+def reference_at(stream: SetpointStream, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The stream's position and velocity (3,) at stream time t, linear between setpoints."""
+    def at(a: np.ndarray) -> np.ndarray:
+        return np.array([np.interp(t_s, stream.t_s, a[:, i]) for i in range(3)])
+    return at(stream.pos_ned_m), at(stream.vel_ned_mps)
+
+
+@dataclass(frozen=True)
+class NoPlan:
+    """Why no splice: `retry` when the next check may do (a time-out, too late)."""
+
+    why: str
+    retry: bool
+
+
 def splice(mission: Mission, budget: Budget, limits: VehicleLimits, stream: SetpointStream,
-           t_now_s: float, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray,
-           lead_s: float = LEAD_S, blend_accel_mps2: float = 0.05) -> Splice | str:
-    """A new stream from the measured state at stream time t_now_s, or why there is none."""
-    k = int(np.searchsorted(stream.t_s, t_now_s + lead_s - 1e-9))
+           t_state_s: float, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray,
+           t_earliest_s: float, blend_accel_mps2: float = 0.05) -> Splice | NoPlan:
+    """A new stream from the state measured at stream time t_state_s, starting at the first
+    setpoint at or after t_earliest_s; or why there is none. The state is carried to the
+    splice instant with the error it has to the stream (the vehicle keeps following it
+    until then): position = reference + error, velocity likewise."""
+    k = int(np.searchsorted(stream.t_s, t_earliest_s - 1e-9))
     if k >= len(stream) - 1:
-        return "the stream ends before a new plan could start"
-    dt = float(stream.t_s[k]) - t_now_s
+        return NoPlan("the stream ends before a new plan could start", False)
     frame, p = mission.frame, mission.problem
-    pos = np.asarray(pos_ned_m, float) + dt * np.asarray(vel_ned_mps, float)
+    ref_p, ref_v = reference_at(stream, t_state_s)
+    pos = stream.pos_ned_m[k] + (np.asarray(pos_ned_m, float) - ref_p)
+    vel = stream.vel_ned_mps[k] + (np.asarray(vel_ned_mps, float) - ref_v)
     xy = frame.from_ned(pos[:2].reshape(1, 2))[0]
-    v = np.clip(frame.vec_from_ned(np.asarray(vel_ned_mps, float)[:2].reshape(1, 2))[0],
+    v = np.clip(frame.vec_from_ned(vel[:2].reshape(1, 2))[0],
                 -0.999 * p.dynamics.v_max, 0.999 * p.dynamics.v_max)
     x0 = np.array([xy[0], v[0], xy[1], v[1]])
     clear = clearance_m(mission, pos) / frame.m_per_unit
     problem = replan_problem(mission, budget, x0, clear)
     spec = registry.get(PLANNER)
     t0 = time.perf_counter()
-    result = spec.solve(problem, mission.planner.params_for(PLANNER),
-                        np.random.default_rng(mission.planner.seed),
-                        StopCondition(time_limit_s=PLANNING_LIMIT_S))
+    for attempt in (problem, _full_authority(problem, p)):
+        # the headroom's acceleration first; with no plan there, the vehicle's whole u_max
+        # (the headroom is for corrections; braking clear of a box comes first)
+        result = spec.solve(attempt, mission.planner.params_for(PLANNER),
+                            np.random.default_rng(mission.planner.seed),
+                            StopCondition(time_limit_s=PLANNING_LIMIT_S))
+        if result.plan is not None or result.status is PlanStatus.TIMEOUT:
+            break
     planning_s = time.perf_counter() - t0
     if result.plan is None:
-        return (f"no safe plan from ({xy[0]:.2f}, {xy[1]:.2f}) moving ({v[0]:.2f}, "
-                f"{v[1]:.2f}): {result.status.value} {result.message}".strip())
+        return NoPlan(f"no safe plan from ({xy[0]:.2f}, {xy[1]:.2f}) moving ({v[0]:.2f}, "
+                      f"{v[1]:.2f}): {result.status.value} {result.message}".strip(),
+                      result.status is PlanStatus.TIMEOUT)
     plan = retag_reach(result.plan, replace(problem, target=p.target))
     plan.planner, plan.mission, plan.seed = PLANNER, mission.name, mission.planner.seed
-    budget_limits = VehicleLimits(limits.accel_max_mps2 * budget.headroom, limits.speed_max_mps)
-    new = compile_plan(plan, frame, budget_limits)
+    new = compile_plan(plan, frame, limits)
     d0 = stream.pos_ned_m[k] - new.pos_ned_m[0]
     dv0 = stream.vel_ned_mps[k] - new.vel_ned_mps[0]
     d0[2] = dv0[2] = 0.0

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ras_mav.flight.follower import PathFollower
-from ras_mav.flight.replan import ReplanConfig, Splice, clearance_m, decide, splice
+from ras_mav.flight.replan import NoPlan, ReplanConfig, Splice, clearance_m, decide, splice
 from ras_mav.flight.topics import FlightTopics
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.watchdog import Abort
@@ -19,6 +19,7 @@ from ras_mav.record import schemas
 from ras_mav.setpoints import SetpointStream, VehicleLimits
 
 SLACK_S = 10.0  # vehicle seconds beyond the stream's end before the phase times out
+STALE_S = 2.0  # vehicle seconds: a newest state older than this means the loop is blind
 
 
 class ReplanningStream:
@@ -48,12 +49,19 @@ class ReplanningStream:
             if action == "abort":
                 self._log(t_s, "abort", reason)
                 raise Abort(f"replan: {reason}")
+            clock = v.tel.clock
+            earliest = clock.now() - v.t0_s + self.cfg.lead_at(clock.rate)
             result = splice(self.m, self.budget, self.limits, stream, t_s, st.pos_ned_m,
-                            st.vel_ned_mps, self.cfg.lead_s, self.cfg.blend_accel_mps2)
-            if isinstance(result, str):
-                self._log(t_s, "abort", f"{reason}; {result}")
-                raise Abort(f"replan ({reason}): {result}; holding")
+                            st.vel_ned_mps, earliest, self.cfg.blend_accel_mps2)
             self.history_s.append(t_s)
+            if isinstance(result, Splice) and clock.now() - v.t0_s >= result.splice_t_s:
+                result = NoPlan("planned too late for its splice instant", True)
+            if isinstance(result, NoPlan):
+                if result.retry:
+                    self._log(t_s, "skip", f"{reason}; {result.why}")
+                    continue
+                self._log(t_s, "abort", f"{reason}; {result.why}")
+                raise Abort(f"replan ({reason}): {result.why}; holding")
             assert v.follower is not None
             v.follower = v.follower.carried_to(result.stream)
             v.off.stream(result.stream, v.t0_s, v.correction, phase="stream",
@@ -71,7 +79,13 @@ class ReplanningStream:
         if v.off.wait_stream(0.0):
             return True
         st = v.tel.state
-        if st is None or st.t_s == self._last_state_t or v.follower is None:
+        if st is None or v.follower is None:
+            return False
+        age = v.tel.clock.now() - st.t_s
+        if age > STALE_S:
+            self._due = ("abort", f"no vehicle state for {age:.1f} s: the loop is blind", st)
+            return True
+        if st.t_s == self._last_state_t:
             return False
         self._last_state_t = st.t_s
         t_s = st.t_s - v.t0_s
@@ -93,8 +107,8 @@ class ReplanningStream:
                        states=s.plan.states, reach_index=s.plan.reach_index,
                        pos_ned_m=self.m.frame.to_ned(s.plan.states[:, [0, 2]]))
         self.topics.rec.message(schemas.PLAN_REPLAN, msg)
-        level = schemas.WARNING if action == "replan" else schemas.ERROR
+        level = schemas.ERROR if action == "abort" else schemas.WARNING
         what = (f"replanned at t {t_s:.2f} s ({reason}): {s.plan.n_steps} steps in "
                 f"{1000 * s.planning_time_s:.0f} ms, blend {s.blend_s:.1f} s"
-                if s is not None else f"replan: abort at t {t_s:.2f} s: {reason}")
+                if s is not None else f"replan: {action} at t {t_s:.2f} s: {reason}")
         self.topics.say(what, level)
