@@ -28,7 +28,7 @@ _PLAN, _FLOWN, _BASE = "tab:blue", "tab:orange", "0.45"
 class Marker:
     t_s: float
     label: str
-    kind: str  # "mode", "failsafe", "violation"
+    kind: str  # "mode", "failsafe", "violation", "replan"
 
 
 def _png(fig: plt.Figure) -> bytes:
@@ -40,7 +40,8 @@ def _png(fig: plt.Figure) -> bytes:
 
 
 def _mark(ax: plt.Axes, markers: list[Marker], label_top: bool = True) -> None:
-    colors = {"mode": "0.35", "failsafe": "tab:red", "violation": "crimson"}
+    colors = {"mode": "0.35", "failsafe": "tab:red", "violation": "crimson",
+              "replan": "darkorange"}
     lo, hi = ax.get_xlim()
     for m in markers:
         if not lo <= m.t_s <= hi:
@@ -54,13 +55,19 @@ def _mark(ax: plt.Axes, markers: list[Marker], label_top: bool = True) -> None:
 
 def field_figure(problem: Problem, plan: Plan | None, flown_xy: np.ndarray,
                  violation_xy: tuple[float, float] | None = None,
-                 baseline_xy: np.ndarray | None = None, title: str = "") -> bytes:
-    """Field, boxes and target; planned path dashed, flown path solid, start, violation."""
+                 baseline_xy: np.ndarray | None = None, title: str = "",
+                 replans_xy: list[np.ndarray] | None = None) -> bytes:
+    """Field, boxes and target; planned path dashed, flown path solid, start, violation,
+    and each plan made in flight (dotted, its start marked)."""
     fig, ax = plt.subplots(figsize=(6.2, 6.4))
     draw_field(ax, problem)
     if plan is not None:
         d = dense_path(plan)
         ax.plot(d[:, 0], d[:, 1], "--", color=_PLAN, linewidth=1.6, label="planned", zorder=4)
+    for i, r in enumerate(replans_xy or []):
+        ax.plot(r[:, 0], r[:, 1], ":", color="darkorange", linewidth=1.6, zorder=4,
+                label="replanned" if i == 0 else None)
+        ax.plot(r[0, 0], r[0, 1], ">", color="darkorange", markersize=6, zorder=6)
     if baseline_xy is not None and len(baseline_xy):
         ax.plot(baseline_xy[:, 0], baseline_xy[:, 1], "-", color=_BASE, linewidth=1.4,
                 label="baseline flown", zorder=4)

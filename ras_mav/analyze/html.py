@@ -16,7 +16,7 @@ import numpy as np
 
 from ras_mav.analyze import figures as drawing
 from ras_mav.analyze.export import write_atomic
-from ras_mav.analyze.metrics import mode_changes
+from ras_mav.analyze.metrics import mode_changes, replan_paths
 from ras_mav.analyze.report import FlightReport, _f
 
 _CSS = """
@@ -68,9 +68,10 @@ def figures(report: FlightReport, baseline: FlightReport | None = None) -> dict[
     verdict = "spec held" if r.ok else f"spec violated: {fv['check'] if fv else '?'}"
     out = {"field": drawing.field_figure(prob, r.log.plan, r.flown_xy(), viol_xy,
                                    baseline.flown_xy() if baseline else None,
-                                   f"{r.mission.name}: planned vs flown ({verdict})")}
-    markers = [drawing.Marker(e.t_s, e.text, "failsafe" if e.kind == "failsafe" else "mode")
-               for e in mode_changes(r.events)]
+                                   f"{r.mission.name}: planned vs flown ({verdict})",
+                                   replan_paths(r.log))}
+    markers = [drawing.Marker(e.t_s, e.text, e.kind if e.kind in ("failsafe", "replan")
+                              else "mode") for e in mode_changes(r.events)]
     if fv is not None:
         markers.append(drawing.Marker(fv["t_s"], f"{fv['check']} violated", "violation"))
     s, tau = r.spec.samples, r.spec.tau_s

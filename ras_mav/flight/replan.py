@@ -50,6 +50,7 @@ BLEND_SHARE = 0.25  # of the headroom's acceleration, for the splice's offset
 BLEND_MIN_S, BLEND_MAX_S = 0.5, 5.0
 PLANNER = "route-lp"
 PLANNING_LIMIT_S = 0.25  # ground seconds; a time-out skips this replan (the next may do)
+AUTHORITY_LADDER = (0.0, 0.5, 1.0)  # shares of u_max tried after the headroom's own bound
 
 
 @dataclass(frozen=True)
@@ -120,9 +121,10 @@ def clearance_m(mission: Mission, pos_ned_m: np.ndarray) -> float:
     return d * mission.frame.m_per_unit
 
 
-def _full_authority(problem: Problem, mission_problem: Problem) -> Problem:
-    return replace(problem, dynamics=replace(problem.dynamics,
-                                             u_max=0.999 * mission_problem.dynamics.u_max))
+def _authority(problem: Problem, mission_problem: Problem, share: float) -> Problem:
+    """`problem` with at least `share` of the mission's u_max (share 0: as it is)."""
+    u = max(problem.dynamics.u_max, 0.999 * share * mission_problem.dynamics.u_max)
+    return replace(problem, dynamics=replace(problem.dynamics, u_max=u))
 
 
 @dataclass(frozen=True)
@@ -206,13 +208,15 @@ def splice(mission: Mission, budget: Budget, limits: VehicleLimits, stream: Setp
     problem = replan_problem(mission, budget, x0, clear)
     spec = registry.get(PLANNER)
     t0 = time.perf_counter()
-    for attempt in (problem, _full_authority(problem, p)):
-        # the headroom's acceleration first; with no plan there, the vehicle's whole u_max
-        # (the headroom is for corrections; braking clear of a box comes first)
-        result = spec.solve(attempt, mission.planner.params_for(PLANNER),
+    for share in AUTHORITY_LADDER:
+        # the headroom's acceleration first, then more of the vehicle's u_max (the headroom
+        # is for corrections; a plan that brakes clear of the boxes comes first); each rung
+        # gets a short time limit (route-lp from a fast state at a low bound may need its
+        # MILP fallback: 1.8 s measured, against 50 ms with the whole u_max)
+        result = spec.solve(_authority(problem, p, share), mission.planner.params_for(PLANNER),
                             np.random.default_rng(mission.planner.seed),
-                            StopCondition(time_limit_s=PLANNING_LIMIT_S))
-        if result.plan is not None or result.status is PlanStatus.TIMEOUT:
+                            StopCondition(time_limit_s=PLANNING_LIMIT_S / len(AUTHORITY_LADDER)))
+        if result.plan is not None or result.status is PlanStatus.INVALID_START:
             break
     planning_s = time.perf_counter() - t0
     if result.plan is None:
