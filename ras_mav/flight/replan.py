@@ -41,7 +41,8 @@ from ras_mav.setpoints import SetpointStream, VehicleLimits
 
 DRIFT_FLOOR_M = 0.1  # never replan for less drift than this (calm air has a zero tube)
 CLEARANCE_SHARE = 0.5  # replan when the clearance falls below this share of the margin
-ABORT_DRIFT_FACTOR = 2.0  # abort beyond this many drift thresholds
+ABORT_DRIFT_FACTOR = 1.5  # abort beyond this many drift thresholds
+NEAR_BOX_FACTOR = 3.0  # a replan that fails within this many margins of a box: abort
 MIN_INTERVAL_S = 1.0  # vehicle seconds between replans
 MAX_BURST, BURST_WINDOW_S = 4, 8.0  # more replans than this within the window: abort
 LEAD_S = 0.15  # vehicle seconds from the decision to the first new setpoint, plus
@@ -59,6 +60,7 @@ class ReplanConfig:
     clearance_m: float
     abort_drift_m: float
     blend_accel_mps2: float
+    near_box_m: float = 0.0  # a failed replan closer than this to a box aborts
     min_interval_s: float = MIN_INTERVAL_S
     max_burst: int = MAX_BURST
     burst_window_s: float = BURST_WINDOW_S
@@ -80,7 +82,8 @@ def replan_config(budget: Budget, accel_max_mps2: float) -> ReplanConfig:
     """Thresholds from the declared air's budget (margin in metres, headroom share)."""
     drift = max(DRIFT_FLOOR_M, budget.margin_m)
     return ReplanConfig(drift, CLEARANCE_SHARE * budget.margin_m, ABORT_DRIFT_FACTOR * drift,
-                        BLEND_SHARE * budget.headroom * accel_max_mps2)
+                        BLEND_SHARE * budget.headroom * accel_max_mps2,
+                        NEAR_BOX_FACTOR * budget.margin_m)
 
 
 @dataclass(frozen=True)

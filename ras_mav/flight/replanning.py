@@ -57,7 +57,8 @@ class ReplanningStream:
             if isinstance(result, Splice) and clock.now() - v.t0_s >= result.splice_t_s:
                 result = NoPlan("planned too late for its splice instant", True)
             if isinstance(result, NoPlan):
-                if result.retry:
+                near = clearance_m(self.m, st.pos_ned_m)
+                if result.retry and near >= self.cfg.near_box_m:
                     self._log(t_s, "skip", f"{reason}; {result.why}")
                     continue
                 self._log(t_s, "abort", f"{reason}; {result.why}")
