@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ras_mav.flight.follower import PathFollower
 from ras_mav.flight.replan import NoPlan, ReplanConfig, Splice, clearance_m, decide, splice
 from ras_mav.flight.topics import FlightTopics
 from ras_mav.flight.vehicle import Vehicle
