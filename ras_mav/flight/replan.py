@@ -41,7 +41,7 @@ from ras_mav.setpoints import SetpointStream, VehicleLimits
 
 DRIFT_FLOOR_M = 0.1  # never replan for less drift than this (calm air has a zero tube)
 CLEARANCE_SHARE = 0.5  # replan when the clearance falls below this share of the margin
-ABORT_DRIFT_FACTOR = 1.5  # abort beyond this many drift thresholds
+ABORT_DRIFT_FACTOR = 2.5  # abort beyond this many drift thresholds
 NEAR_BOX_FACTOR = 3.0  # a replan that fails within this many margins of a box: abort
 MIN_INTERVAL_S = 1.0  # vehicle seconds between replans
 MAX_BURST, BURST_WINDOW_S = 4, 8.0  # more replans than this within the window: abort
@@ -115,6 +115,21 @@ def decide(cfg: ReplanConfig, t_s: float, drift_m: float, clearance_m: float,
         return Decision("abort", f"{why} after {len(recent)} replans within "
                         f"{cfg.burst_window_s:g} s: the vehicle cannot follow a plan in this air")
     return Decision("replan", why)
+
+
+SAFE_CLEARANCE_M = 0.4  # an abort first holds at a stream point at least this clear of boxes
+
+
+def safe_point(mission: Mission, stream: SetpointStream, pos_ned_m: np.ndarray) -> np.ndarray:
+    """Where an abort holds: the stream point nearest to the vehicle that is at least
+    SAFE_CLEARANCE_M (or, if none is, the clearest) from every box (NED, 3)."""
+    pts = stream.pos_ned_m
+    xy = mission.frame.from_ned(pts[:, :2])
+    clear = np.min([b.distances(xy) for b in mission.problem.unsafe], axis=0) \
+        * mission.frame.m_per_unit if mission.problem.unsafe else np.full(len(pts), np.inf)
+    ok = clear >= min(SAFE_CLEARANCE_M, float(clear.max()))
+    d = np.linalg.norm(pts[:, :2] - np.asarray(pos_ned_m, float)[:2], axis=1)
+    return np.asarray(pts[int(np.argmin(np.where(ok, d, np.inf)))], float).copy()
 
 
 def clearance_m(mission: Mission, pos_ned_m: np.ndarray) -> float:

@@ -7,7 +7,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ras_mav.flight.replan import NoPlan, ReplanConfig, Splice, clearance_m, decide, splice
+from ras_mav.flight.replan import (
+    NoPlan,
+    ReplanConfig,
+    Splice,
+    clearance_m,
+    decide,
+    safe_point,
+    splice,
+)
 from ras_mav.flight.topics import FlightTopics
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.watchdog import Abort
@@ -19,6 +27,7 @@ from ras_mav.setpoints import SetpointStream, VehicleLimits
 
 SLACK_S = 10.0  # vehicle seconds beyond the stream's end before the phase times out
 STALE_S = 2.0  # vehicle seconds: a newest state older than this means the loop is blind
+RETREAT_S = 4.0  # vehicle seconds an abort holds at the safe point before the executive's hold
 
 
 class ReplanningStream:
@@ -47,6 +56,7 @@ class ReplanningStream:
             t_s = st.t_s - v.t0_s
             if action == "abort":
                 self._log(t_s, "abort", reason)
+                self._retreat(stream, st)
                 raise Abort(f"replan: {reason}")
             clock = v.tel.clock
             earliest = clock.now() - v.t0_s + self.cfg.lead_at(clock.rate)
@@ -57,10 +67,11 @@ class ReplanningStream:
                 result = NoPlan("planned too late for its splice instant", True)
             if isinstance(result, NoPlan):
                 near = clearance_m(self.m, st.pos_ned_m)
-                if result.retry and near >= self.cfg.near_box_m:
+                if result.retry and near >= self.cfg.near_box_m or "stream ends" in result.why:
                     self._log(t_s, "skip", f"{reason}; {result.why}")
                     continue
                 self._log(t_s, "abort", f"{reason}; {result.why}")
+                self._retreat(stream, st)
                 raise Abort(f"replan ({reason}): {result.why}; holding")
             assert v.follower is not None
             v.follower = v.follower.carried_to(result.stream)
@@ -68,6 +79,21 @@ class ReplanningStream:
                          start_index=result.start_index)
             stream = self.flown = result.stream
             self._log(t_s, "replan", reason, result)
+
+    def _retreat(self, stream: SetpointStream, st: VehicleState) -> None:
+        """Before the executive's hold: hold (offboard) at the nearest stream point clear of
+        the boxes for RETREAT_S, so that the hold and landing happen away from them (the
+        autopilot's own hold would stop where the vehicle is, maybe at a box's edge)."""
+        v = self.v
+        if v.tel.clock.now() - st.t_s > STALE_S:
+            return  # blind: nothing to steer by
+        point = safe_point(self.m, stream, st.pos_ned_m)
+        self.topics.say(f"abort: holding at N {point[0]:.2f} E {point[1]:.2f} m, clear of "
+                        f"the boxes, then the autopilot's hold", schemas.WARNING)
+        v.follower = None
+        v.off.set_hold(point, "abort")
+        end = v.tel.clock.now() + RETREAT_S
+        v.watch(lambda: v.tel.clock.now() >= end, RETREAT_S + 2.0, "abort hold", strict=False)
 
     def _t_now(self) -> float:
         st = self.v.tel.state
