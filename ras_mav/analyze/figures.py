@@ -41,7 +41,7 @@ def _png(fig: plt.Figure) -> bytes:
 
 def _mark(ax: plt.Axes, markers: list[Marker], label_top: bool = True) -> None:
     colors = {"mode": "0.35", "failsafe": "tab:red", "violation": "crimson",
-              "replan": "darkorange"}
+              "replan": "tab:purple"}
     lo, hi = ax.get_xlim()
     for m in markers:
         if not lo <= m.t_s <= hi:
@@ -65,9 +65,9 @@ def field_figure(problem: Problem, plan: Plan | None, flown_xy: np.ndarray,
         d = dense_path(plan)
         ax.plot(d[:, 0], d[:, 1], "--", color=_PLAN, linewidth=1.6, label="planned", zorder=4)
     for i, r in enumerate(replans_xy or []):
-        ax.plot(r[:, 0], r[:, 1], ":", color="darkorange", linewidth=1.6, zorder=4,
+        ax.plot(r[:, 0], r[:, 1], ":", color="tab:purple", linewidth=2.2, zorder=6,
                 label="replanned" if i == 0 else None)
-        ax.plot(r[0, 0], r[0, 1], ">", color="darkorange", markersize=6, zorder=6)
+        ax.plot(r[0, 0], r[0, 1], ">", color="tab:purple", markersize=7, zorder=7)
     if baseline_xy is not None and len(baseline_xy):
         ax.plot(baseline_xy[:, 0], baseline_xy[:, 1], "-", color=_BASE, linewidth=1.4,
                 label="baseline flown", zorder=4)
