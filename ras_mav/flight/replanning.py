@@ -108,7 +108,9 @@ class ReplanningStream:
         if st is None or v.follower is None:
             return False
         age = v.tel.clock.now() - st.t_s
-        if age > STALE_S:
+        frames_s = v.link.silent_for_s() * v.tel.clock.rate  # vehicle s since any frame
+        if age > STALE_S and frames_s < age / 2:  # frames, but no state: blind; a silent
+            #                                       link is the watchdog's to report
             self._due = ("abort", f"no vehicle state for {age:.1f} s: the loop is blind", st)
             return True
         if st.t_s == self._last_state_t:
