@@ -1,9 +1,11 @@
 """fly(mission, plan, link, recorder) -> FlightResult: the flight as a sequence of phases.
 
-connect (first vehicle heartbeat) -> preflight (position estimate, health, limits, compile)
--> arm -> takeoff -> prime (setpoints before the mode switch, PX4's rule) -> offboard
-(OFFBOARD on PX4, GUIDED on ArduPilot) -> go to the plan's start -> stream the compiled plan
-on the vehicle's clock with the path follower's correction -> stay -> land and disarm (or
+connect (first vehicle heartbeat) -> preflight (position estimate, health, limits, the
+transit from the vehicle's position to the plan's start planned and verified (transit.py),
+compile) -> arm (from a mode that allows it) -> takeoff -> prime (setpoints before the mode
+switch, PX4's rule) -> offboard (OFFBOARD on PX4, GUIDED on ArduPilot) -> transit and plan
+as one stream on the vehicle's clock with the path follower's correction (the transit's
+setpoints have negative stream times, the plan's start at 0) -> stay -> land and disarm (or
 hold). The watchdog ends any phase early (link lost, vehicle left offboard, tracking error
 over the bound, time limit) with a one-line reason; the vehicle then goes to the
 autopilot's hold. The flown track is judged last, by the one flown verdict.
@@ -11,6 +13,7 @@ autopilot's hold. The flown track is judged last, by the one flown verdict.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -20,6 +23,7 @@ from ras_mav.flight.replan import replan_config
 from ras_mav.flight.replanning import ReplanningStream
 from ras_mav.flight.result import FlightResult, concluded
 from ras_mav.flight.topics import FlightTopics, progress_line
+from ras_mav.flight.transit_phase import arming_mode, planned_stream, replanned_if_drifted
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.verdict import Commanded, judge_flight
 from ras_mav.flight.watchdog import Abort
@@ -33,23 +37,22 @@ from ras_mav.planning.robust import budget_for
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
 from ras_mav.setpoints import SetpointStream, VehicleLimits
-from ras_mav.trajectory import compile_with_headroom, goto_stream
+from ras_mav.transit import Transit
 from ras_mav.verify import Verdict
 
 __all__ = ["Abort", "FlightResult", "fly"]
 
 DEFAULT_LIMITS = VehicleLimits(1.0, 1.0)  # when the vehicle does not report its own
 STREAM_LEAD_S = 0.1  # vehicle seconds between scheduling a stream and its first setpoint
-_BEFORE_STREAM = ("connect", "preflight", "arm", "takeoff", "prime", "goto")
 
 
 def fly(mission: Mission, plan: Plan, link: Link, recorder: Recorder, *, hold: bool = False,
         speed: float | None = None, progress: Callable[[str], None] | None = None,
-        heartbeat_timeout_s: float = 5.0) -> FlightResult:
+        heartbeat_timeout_s: float = 5.0, target_system: int | None = None) -> FlightResult:
     """Fly `plan` for `mission` over `link`, recording to `recorder` (already started).
-    Every wait runs on the link's Clock."""
+    Every wait runs on the link's Clock; `target_system` picks the vehicle among several."""
     return _Flight(mission, plan, link, recorder, hold, speed, progress,
-                   heartbeat_timeout_s).run()
+                   heartbeat_timeout_s, target_system).run()
 
 
 def _refused(what: str, r: ActionResult) -> Abort:
@@ -59,12 +62,6 @@ def _refused(what: str, r: ActionResult) -> Abort:
 def _level_at(alt_m: float) -> Callable[[VehicleState], bool]:
     """Climbed to alt_m above home (within 0.15 m) and no longer climbing."""
     return lambda st: abs(st.pos_ned_m[2] + alt_m) < 0.15 and abs(st.vel_ned_mps[2]) < 0.2
-
-
-def _settled_at(pos_ned_m: np.ndarray) -> Callable[[VehicleState], bool]:
-    """Within 5 cm of pos_ned_m and at rest (below 5 cm/s)."""
-    return lambda st: bool(np.linalg.norm(st.pos_ned_m - pos_ned_m) < 0.05
-                           and np.linalg.norm(st.vel_ned_mps) < 0.05)
 
 
 def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopics,
@@ -80,23 +77,41 @@ def _flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopi
     return verdict
 
 
+def _conclude(f: _Flight, completed: bool, reason: str, interrupted: bool) -> FlightResult:
+    """After the flight: the outcome and the flown verdict recorded (a flight that never
+    streamed is "not flown" and gets no verdict), and the FlightResult."""
+    f.topics.outcome(f.streamed, completed, reason)
+    verdict = None
+    if f.stream is not None and f.streamed:
+        verdict = _flown_verdict(f.m, f.plan, f.stream, f.topics, f.v)
+    ok, reason = concluded(completed, reason, verdict)
+    persona = f.tel.identity.persona if f.tel.identity else ""
+    states, t0 = f.topics.states, f.v.t0_s
+    flight_s = max(0.0, states[-1].t_s - t0) if states and f.stream else 0.0
+    return FlightResult(ok, completed, reason, verdict, f.stream, persona,
+                        f.v.watchdog.max_track_error_m, f.off.skipped,
+                        list(f.off.send_mono_ns), flight_s, interrupted,
+                        foreign_frames=f.tel.lock.foreign(), flown=f.streamed)
+
+
 class _Flight:
     def __init__(self, mission: Mission, plan: Plan, link: Link, rec: Recorder, hold: bool,
                  speed: float | None, progress: Callable[[str], None] | None,
-                 heartbeat_timeout_s: float) -> None:
+                 heartbeat_timeout_s: float, target_system: int | None = None) -> None:
         self.m, self.plan, self.link = mission, plan, link
         self.hold_at_end = hold or not mission.flight.land
         self.hb_timeout = heartbeat_timeout_s
         self.progress = progress or (lambda line: None)
         self.topics = FlightTopics(rec, link.clock, self.progress)
         self.v = Vehicle(link, self.topics, speed, mission.flight.track_error_max_m,
-                         tick=self._tick)
+                         tick=self._tick, target_system=target_system)
         self.tel, self.action, self.off = self.v.tel, self.v.action, self.v.off
         self.phase = "connect"
         self.limits = DEFAULT_LIMITS
         self.stream: SetpointStream | None = None
+        self.transit: Transit | None = None
+        self.streamed = False  # the stream (transit, then plan) began: the vehicle flew
         self.budget = budget_for(mission)
-        self.replans = 0
 
     def run(self) -> FlightResult:
         self.topics.plan_side(self.m, self.plan, self.link.url)
@@ -105,7 +120,7 @@ class _Flight:
         try:
             try:
                 for phase in (self._connect, self._preflight, self._arm, self._takeoff,
-                              self._prime_and_offboard, self._go_to_start, self._stream,
+                              self._prime_and_offboard, self._transit, self._stream,
                               self._stay):
                     phase()
                 completed, reason = True, "flew the plan and held the target"
@@ -123,16 +138,7 @@ class _Flight:
         finally:
             heartbeat.stop()
             self.v.close()
-        verdict = None
-        if self.stream is not None and self.phase not in _BEFORE_STREAM:
-            verdict = _flown_verdict(self.m, self.plan, self.stream, self.topics, self.v)
-        ok, reason = concluded(completed, reason, verdict)
-        persona = self.tel.identity.persona if self.tel.identity else ""
-        states, t0 = self.topics.states, self.v.t0_s
-        flight_s = max(0.0, states[-1].t_s - t0) if states and self.stream else 0.0
-        return FlightResult(ok, completed, reason, verdict, self.stream, persona,
-                            self.v.watchdog.max_track_error_m, self.off.skipped,
-                            list(self.off.send_mono_ns), flight_s, interrupted)
+        return _conclude(self, completed, reason, interrupted)
 
     # -- the phases ----------------------------------------------------------------------
     def _connect(self) -> None:
@@ -156,17 +162,20 @@ class _Flight:
             raise Abort(f"preflight: cannot hold the spec: {self.budget.why}")
         for line in self.budget.lines():
             self.topics.say(line)
-        self.stream = compile_with_headroom(self.plan, self.m.frame, self.limits,
-                                            self.budget.headroom)
-        self.topics.stream(self.stream.to_dict())
-        for note in self.stream.notes:
-            self.topics.say(note, schemas.WARNING)
+        self.m = dataclasses.replace(self.m, flight=dataclasses.replace(  # the air's headroom
+            self.m.flight, headroom=self.budget.headroom))
+        self.transit, self.stream = planned_stream(self.m, self.plan,
+                                                   self.v.state("preflight"), self.limits,
+                                                   self.topics)
 
     def _arm(self) -> None:
-        if self.tel.modes.offboard == "GUIDED":  # ArduPilot arms in the mode it flies in
-            r = self.action.set_mode("GUIDED")
+        """Arm from a mode that allows it (a landed PX4 sits in LAND, which does not)."""
+        want, was = arming_mode(self.tel.modes), self.tel.mode
+        if was != want:
+            r = self.action.set_mode(want)
             if not r.ok:
-                raise _refused("GUIDED", r)
+                raise _refused(f"mode {want} (to arm in)", r)
+            self.topics.say(f"mode {was or '?'} -> {want}, a mode that allows arming")
         self._enter("arm")
         r = self.v.confirmed(self.action.arm(), lambda t: t.armed, 2.0)
         if not r.ok:
@@ -190,29 +199,35 @@ class _Flight:
             raise _refused(self.tel.modes.offboard, r)
         self.v.watchdog.in_offboard = True
 
-    def _go_to_start(self) -> None:
-        start = self._compiled().pos_ned_m[0]
-        self._enter("goto", "to the plan's start")
-        go = goto_stream(self.v.state("goto").pos_ned_m, start, self.limits,
-                         self._compiled().rate_hz)
-        self.v.stream(go, self.tel.clock.now() + STREAM_LEAD_S, "goto", 20.0)
-        self.v.watch(self.v.reached(_settled_at(start)), 20.0, "goto")
+    def _transit(self) -> None:
+        """Stream from the transit's first setpoint; the plan's start is stream time 0."""
+        again = replanned_if_drifted(self.m, self.plan, self.v.state("transit"),
+                                     self._compiled(), self.limits, self.topics)
+        if again is not None:
+            self.transit, self.stream = again
+        stream = self._compiled()
+        lead_s = -float(stream.t_s[0])
+        self._enter("transit", f"{lead_s:.2f} s to the plan's start")
+        self.v.follow(PathFollower(stream), self.tel.clock.now() + STREAM_LEAD_S + lead_s)
+        self.off.stream(stream, self.v.t0_s, self.v.correction, phase="stream")
+        self.streamed = True
+        self.v.watch(lambda: self.tel.clock.now() >= self.v.t0_s, lead_s + 10.0, "transit",
+                     track=True)
 
     def _stream(self) -> None:
         stream = self._compiled()
         self._enter("stream")
-        self.v.follow(PathFollower(stream), self.tel.clock.now() + STREAM_LEAD_S)
         if not self.budget.robust:
-            self.v.stream(stream, self.v.t0_s, "stream", 10.0, self.v.correction)
+            self.v.watch(lambda: self.off.wait_stream(0.0), stream.duration_s + 10.0,
+                         "stream", track=True)
             return
         cfg = replan_config(self.budget, self.limits.accel_max_mps2)
         self.topics.say(cfg.describe())
         flight = ReplanningStream(self.m, self.budget, self.limits, cfg, self.v, self.topics)
         try:
-            flight.fly(stream)
+            flight.fly(stream, started=True)
         finally:
             self.stream = flight.flown or stream
-            self.replans = len(flight.history_s)
 
     def _stay(self) -> None:
         self._enter("stay")

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ras_mav.analyze import figures as drawing
+from ras_mav.analyze import spec as spec_check
 from ras_mav.analyze.export import write_atomic
 from ras_mav.analyze.metrics import mode_changes, replan_paths
 from ras_mav.analyze.report import FlightReport, _f
@@ -65,11 +66,13 @@ def figures(report: FlightReport, baseline: FlightReport | None = None) -> dict[
     r, prob = report, report.mission.problem
     fv = r.spec.first_violation_state
     viol_xy = (fv["x"][0], fv["x"][2]) if fv else None
-    verdict = "spec held" if r.ok else f"spec violated: {fv['check'] if fv else '?'}"
+    verdict = "spec held" if r.ok else f"spec violated: {fv['check'] if fv else '?'}" \
+        if not r.spec.ok else "aborted"
     out = {"field": drawing.field_figure(prob, r.log.plan, r.flown_xy(), viol_xy,
                                    baseline.flown_xy() if baseline else None,
                                    f"{r.mission.name}: planned vs flown ({verdict})",
-                                   replan_paths(r.log))}
+                                   transit=spec_check.transit_of(r.log),
+                                   replans_xy=replan_paths(r.log))}
     markers = [drawing.Marker(e.t_s, e.text, e.kind if e.kind in ("failsafe", "replan")
                               else "mode") for e in mode_changes(r.events)]
     if fv is not None:

@@ -19,6 +19,9 @@ from ras_mav.analyze import spec as spec_check
 from ras_mav.mission import Mission
 from ras_mav.record import FlightLog
 
+# The terminal timeline: every phase, mode and arming change, failsafe and vehicle message.
+TIMELINE_KINDS = ("phase", "mode", "arming", "failsafe", "statustext")
+
 
 @dataclass
 class FlightReport:
@@ -34,8 +37,19 @@ class FlightReport:
     notes: list[str]
 
     @property
+    def outcome(self) -> dict[str, Any] | None:
+        return spec_check.outcome_of(self.log)
+
+    @property
+    def aborted(self) -> str | None:
+        """Why the flight did not complete (None: it completed, or the log does not say)."""
+        o = self.outcome
+        return None if o is None or o.get("completed", True) else str(o.get("reason", ""))
+
+    @property
     def ok(self) -> bool:
-        return self.spec.ok
+        """The spec held on a flight that flew the mission to its end."""
+        return self.spec.ok and self.aborted is None
 
     @property
     def truncated(self) -> bool:
@@ -50,8 +64,12 @@ class FlightReport:
 
     def flown_xy(self) -> np.ndarray:
         """Flown field positions (S, 2) in the analysis window."""
-        t = self.track.t_s
-        win = (t >= self.timing.t0_vehicle_s - 1.0) & (t <= self.timing.end_vehicle_s)
+        t, w = self.track.t_s, spec_check.recorded_window(self.log)
+        lo = w.air_from_vehicle_s if w is not None and w.air_from_vehicle_s is not None \
+            else self.timing.t0_vehicle_s - 1.0
+        hi = w.air_to_vehicle_s if w is not None and w.air_to_vehicle_s is not None \
+            else self.timing.end_vehicle_s
+        win = (t >= lo) & (t <= hi)
         return self.mission.frame.from_ned(self.track.pos_ned_m[win])
 
     def summary(self) -> dict[str, float]:
@@ -73,6 +91,7 @@ class FlightReport:
     def to_dict(self) -> dict[str, Any]:
         return {
             "log": str(self.log.path), "mission": self.mission.name, "ok": self.ok,
+            "flown": True, "completed": self.aborted is None, "aborted": self.aborted,
             "truncated": self.truncated, "truncated_from_s": self.truncated_from_s(),
             "chunks": self.log.chunks, "notes": self.notes,
             "clock": {"speed_factor": self.timing.clock.rate, "stretch": self.timing.stretch,
@@ -84,8 +103,24 @@ class FlightReport:
         }
 
 
+class NotFlown(Exception):
+    """The log records a flight that never streamed (aborted before the transit)."""
+
+
+def not_flown_reason(log: FlightLog) -> str | None:
+    """The logged reason when `fly` recorded that nothing was flown, else None."""
+    o = spec_check.outcome_of(log)
+    if o is None or o.get("flown", True):
+        return None
+    return str(o.get("reason", "")) or "no reason recorded"
+
+
 def analyze(log: FlightLog, threshold_m: float = metrics.TRACK_THRESHOLD_M) -> FlightReport:
-    """Every check and metric of one flight log. Raises LogFormatError if unusable."""
+    """Every check and metric of one flight log. Raises LogFormatError if unusable and
+    NotFlown if the log records a flight that never happened."""
+    reason = not_flown_reason(log)
+    if reason is not None:
+        raise NotFlown(reason)
     mission = spec_check.mission_of(log)
     track = spec_check.track_of(log)
     timing = spec_check.timing_of(log, track)
@@ -132,7 +167,9 @@ def _f(x: Any, spec: str = ".3f") -> str:
 def markdown(report: FlightReport, baseline: list[dict[str, Any]] | None = None) -> str:
     """The short summary printed on stdout."""
     r, v = report, report.spec.verdict
-    lines = [f"# {r.log.path.name}: {'SPEC HELD' if r.ok else 'SPEC VIOLATED'}", ""]
+    head = "SPEC HELD" if r.ok else "SPEC VIOLATED" if not r.spec.ok else \
+        f"FLIGHT ABORTED: {r.aborted}"
+    lines = [f"# {r.log.path.name}: {head}", ""]
     started = r.log.metadata.get("run", {}).get("start_time") or _start(r.log)
     lines.append(f"mission **{r.mission.name}**, avoid = {v.avoid.value}, "
                  f"{_f(r.summary()['flight_s'], '.1f')} s checked at tau = "
@@ -168,15 +205,21 @@ def markdown(report: FlightReport, baseline: list[dict[str, Any]] | None = None)
     loss = ", ".join(f"{p['direction']} {p['sysid']}/{p['compid']}: {p['lost']} lost of "
                      f"{p['received'] + p['lost']}" for p in r.link.peers)
     lines.append(f"Link: {loss or 'no frames'}; {r.link.bad_frames} bad frames")
+    if r.link.foreign_frames:
+        lines.append(f"Other systems: {r.link.foreign_frames} frames not from the vehicle "
+                     f"(system {r.link.vehicle_sysid}), never used: " + ", ".join(
+                         f"system {s}: {n}" for s, n in r.link.foreign_by_system.items()))
     cmds = ", ".join(f"{c['name']} {c['result'] or 'no ack'}" + (
         "" if c["latency_wall_ms"] is None else f" in {c['latency_wall_ms']:.1f} ms")
         for c in r.link.commands)
     if cmds:
         lines.append(f"Commands: {cmds}")
-    shown = [e for e in r.events if e.kind != "log"][:12]
+    shown = [e for e in r.events if e.kind in TIMELINE_KINDS]
     if shown:
+        rest = len(r.events) - len(shown)
+        more = f" (and {rest} log lines: --json or the HTML report has them)" if rest else ""
         lines += ["", "Timeline: " + "; ".join(f"{e.t_s:.2f} s {e.kind} {e.text}"
-                                              for e in shown)]
+                                              for e in shown) + more]
     if baseline:
         lines += ["", "| metric | this | baseline | diff |", "|---|---|---|---|"]
         for row in baseline:

@@ -22,7 +22,9 @@ import numpy as np
 
 from ras_mav.errors import LogFormatError, RasMavError
 from ras_mav.flight import verdict as flown
+from ras_mav.flight.topics import ATTACH_TRANSIT
 from ras_mav.mission import Mission, parse_mission
+from ras_mav.plan import Plan
 from ras_mav.record import FlightLog, schemas
 from ras_mav.verify import Verdict
 
@@ -110,12 +112,25 @@ def mission_of(log: FlightLog) -> Mission:
         raise LogFormatError(f"{log.path}: attached mission: {exc}") from None
 
 
+def vehicle_sysid(log: FlightLog) -> int | None:
+    """The vehicle's system id as the flight locked it (`lock`, else `vehicle` metadata)."""
+    for name, key in (("lock", "vehicle_sysid"), ("vehicle", "sysid")):
+        text = log.metadata.get(name, {}).get(key, "")
+        if text.isdigit():
+            return int(text)
+    return None
+
+
 def track_of(log: FlightLog) -> Track:
     """The flown track: /vehicle/state, or LOCAL_POSITION_NED if the log has no states."""
     st = log.states
     if len(st.t_s):
         return Track(st.t_s, st.t_mono_ns, st.pos_ned_m, st.vel_ned_mps, st.mode, st.armed)
     rows = log.topic(schemas.decoded_topic("rx", "LOCAL_POSITION_NED"))
+    me = vehicle_sysid(log)
+    if me is not None:  # the vehicle's positions only, never another system's
+        sysid_of = {f.index: f.sysid for f in log.frames if f.direction == "rx"}
+        rows = [r for r in rows if sysid_of.get(int(r.get("index", -1)), me) == me]
     if not rows:
         raise LogFormatError(f"{log.path}: no vehicle states or LOCAL_POSITION_NED recovered")
     return Track(np.array([r["time_boot_ms"] / 1000.0 for r in rows]),
@@ -160,6 +175,25 @@ def timing_of(log: FlightLog, track: Track) -> Timing:
 def _median_rate(t_s: np.ndarray) -> float:
     d = np.diff(t_s)
     return 1.0 / float(np.median(d)) if len(d) and np.median(d) > 0 else 50.0
+
+
+def outcome_of(log: FlightLog) -> dict[str, Any] | None:
+    """How `fly` said the flight ended (flown, completed, reason), or None (older logs)."""
+    for check in log.checks:
+        if check.get("kind") == "outcome":
+            return check
+    return None
+
+
+def transit_of(log: FlightLog) -> Plan | None:
+    """The transit plan `fly` flew to the plan's start (None if the log has none)."""
+    blob = log.attachments.get(ATTACH_TRANSIT)
+    if blob is None:
+        return None
+    try:
+        return Plan.from_dict(json.loads(blob), f"{log.path}:{ATTACH_TRANSIT}")
+    except (ValueError, RasMavError):
+        return None
 
 
 def recorded_window(log: FlightLog) -> flown.FlownWindow | None:
@@ -210,9 +244,13 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
     judged = flown.flown_verdict(mission, track.t_s, track.pos_ned_m, track.vel_ned_mps,
                                  window, cmd)
     verdict, samples, sample_t = judged.verdict, judged.samples, judged.sample_t_s
-    pos, vel = judged.pos_ned_m, judged.vel_ned_mps
-    # Per-box clearance on every telemetry sample in the window, plus the tau samples.
-    in_win = (track.t_s >= timing.t0_vehicle_s) & (track.t_s <= timing.end_vehicle_s)
+    # Per-box clearance on every telemetry sample in the window (the whole airborne span
+    # when the log has one: the transit and the landing too), plus the tau samples.
+    lo_v = window.air_from_vehicle_s if window.air_from_vehicle_s is not None \
+        else timing.t0_vehicle_s
+    hi_v = window.air_to_vehicle_s if window.air_to_vehicle_s is not None \
+        else timing.end_vehicle_s
+    in_win = (track.t_s >= lo_v) & (track.t_s <= hi_v)
     dense_xy = np.vstack([mission.frame.from_ned(track.pos_ned_m[in_win]), samples[:, [0, 2]]])
     dense_t = np.concatenate([track.t_s[in_win] - timing.t0_vehicle_s, sample_t])
     order = np.argsort(dense_t, kind="stable")
@@ -230,13 +268,14 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
                                   float(dt[d <= 0].sum())))
     fv = verdict.first_violation
     fv_state = None
-    if fv is not None and fv.first_step is not None and fv.first_step < len(samples):
+    on = judged.for_check(fv.name) if fv is not None else judged  # avoid: airborne samples
+    if fv is not None and fv.first_step is not None and fv.first_step < len(on.samples):
         k = fv.first_step
-        fv.first_time_s = float(sample_t[k])
-        x = samples[k]
-        fv_state = {"check": fv.name, "step": k, "t_s": float(sample_t[k]),
-                    "x": [float(v) for v in x], "pos_ned_m": [float(v) for v in pos[k]],
-                    "vel_ned_mps": [float(v) for v in vel[k]]}
+        fv.first_time_s = float(on.sample_t_s[k])
+        x = on.samples[k]
+        fv_state = {"check": fv.name, "step": k, "t_s": float(on.sample_t_s[k]),
+                    "x": [float(v) for v in x], "pos_ned_m": [float(v) for v in on.pos_ned_m[k]],
+                    "vel_ned_mps": [float(v) for v in on.vel_ned_mps[k]]}
     if log.truncated:
         notes.append("log truncated: the track ends where the recovered data ends")
     return SpecResult(verdict, samples, sample_t, step_v, boxes, fv_state, notes)

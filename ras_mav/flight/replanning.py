@@ -40,12 +40,13 @@ class ReplanningStream:
         self._due: tuple[str, str, VehicleState] | None = None
         self.flown: SetpointStream | None = None  # the stream with every splice so far
 
-    def fly(self, stream: SetpointStream) -> SetpointStream:
-        """Stream from the vehicle's t0_s (set by follow) until the last setpoint; returns
-        the stream as finally flown (the original with every splice)."""
+    def fly(self, stream: SetpointStream, started: bool = False) -> SetpointStream:
+        """Stream from the vehicle's t0_s (set by follow; `started`: already streaming)
+        until the last setpoint; returns the stream as finally flown (with every splice)."""
         v = self.v
         self.flown = stream
-        v.off.stream(stream, v.t0_s, v.correction, phase="stream")
+        if not started:
+            v.off.stream(stream, v.t0_s, v.correction, phase="stream")
         while True:
             self._due = None
             v.watch(self._done, stream.duration_s - self._t_now() + SLACK_S, "stream",
