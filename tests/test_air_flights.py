@@ -64,11 +64,11 @@ def test_strong_air_stays_out_of_every_box(tmp_path):
 
 
 def test_a_gust_pulse_triggers_a_replan(tmp_path):
-    """Calm air but for a 0.8 m/s² pulse north from 20 s to 21.5 s of simulated time, in the
+    """Calm air but for a 1 m/s² pulse north from 12 s to 13.5 s of simulated time, in the
     stream: the vehicle drifts beyond the declared air's tube, ras-mav replans from the
     measured state, logs it on /plan/replan, and still holds the spec by the truth."""
     m, out, truth, log = _fly(tmp_path, AirSample(seed=2), start=(0.5, 0.5),
-                              sitl_args=("--gust-pulse", "20,1.5,0.8,0"))
+                              sitl_args=("--gust-pulse", "12,1.5,1.0,0"))
     replans = [msg.data for msg in open_flight(log).messages.get(schemas.PLAN_REPLAN, [])]
     assert replans, out.reason
     first = replans[0]

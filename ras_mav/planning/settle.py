@@ -16,13 +16,17 @@ import numpy as np
 
 from ras_mav.model import Problem, Target
 from ras_mav.plan import Plan
+from ras_mav.robust import settle_margin_default
 
 
 def settle_problem(problem: Problem, settle_margin: float) -> Problem:
-    """The problem with its target shrunk by settle_margin (field units) on every side."""
+    """The problem with its target shrunk by settle_margin (field units) on every side, at
+    most by the default margin of this target (a smaller target than the mission's, e.g.
+    the transit's dock, settles at half its own half-width)."""
+    t = problem.target
+    settle_margin = min(settle_margin, settle_margin_default(t))
     if settle_margin <= 0.0:
         return problem
-    t = problem.target
     return replace(problem, target=Target(t.box.inflated(-settle_margin), t.v_tol))
 
 
