@@ -20,11 +20,13 @@ from ras_mav.robust import settle_margin_default
 
 
 def settle_problem(problem: Problem, settle_margin: float) -> Problem:
-    """The problem with its target shrunk by settle_margin (field units) on every side, at
-    most by the default margin of this target (a smaller target than the mission's, e.g.
-    the transit's dock, settles at half its own half-width)."""
+    """The problem with its target shrunk by settle_margin (field units) on every side; a
+    target too small for that margin (e.g. the transit's dock) settles at its own default
+    (half its smaller half-width)."""
     t = problem.target
-    settle_margin = min(settle_margin, settle_margin_default(t))
+    b = t.box
+    if settle_margin >= 0.5 * min(b.x_hi - b.x_lo, b.y_hi - b.y_lo):
+        settle_margin = settle_margin_default(t)
     if settle_margin <= 0.0:
         return problem
     return replace(problem, target=Target(t.box.inflated(-settle_margin), t.v_tol))
