@@ -17,6 +17,7 @@ from typing import NoReturn
 
 from .config import SitlConfig
 from .disturbances import DisturbanceConfig
+from .lockstep import tick_ms
 from .params import SPECS
 from .persona import PERSONAS
 from .server import SitlServer
@@ -181,18 +182,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--vehicle",
         choices=("ideal", "px4"),
-        default="ideal",
+        default="px4",
         help="ideal: the paper's double integrator; px4: PX4's position controller + tilt lag",
     )
     p.add_argument(
         "--px4-defaults",
         action="store_true",
-        help="every PX4 default at once: --vehicle px4 --takeoff-floor --link-rates px4",
+        help="every PX4 default at once (now the defaults): --vehicle px4 --takeoff-floor "
+        "--link-rates px4",
     )
     p.add_argument(
         "--takeoff-floor",
-        action="store_true",
-        help="PX4: MIS_TAKEOFF_ALT is the minimum NAV_TAKEOFF height (off: any height)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="PX4: MIS_TAKEOFF_ALT is the minimum NAV_TAKEOFF height (default; "
+        "--no-takeoff-floor: any height)",
     )
     p.add_argument(
         "--rc",
@@ -210,8 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--link-rates",
         choices=("px4", "compat"),
-        default="compat",
-        help="px4: PX4's per-link stream tables; compat (for now the default): one table",
+        default="px4",
+        help="px4 (default): PX4's per-link stream tables; compat: one table on every link",
     )
     p.add_argument(
         "--param",
@@ -222,6 +226,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="starting parameter value (repeatable), e.g. COM_OBL_RC_ACT=0",
     )
     p.add_argument("--physics-hz", type=_ranged(10, 10000), default=250.0)
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="vehicle time advances only as the ground grants it (see README, Lockstep); "
+        "--speed is then unused",
+    )
     p.add_argument(
         "--duration",
         type=_positive,
@@ -321,7 +331,8 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         listen_port=args.listen,
         bind_host=args.bind,
         vehicle="px4" if args.px4_defaults else args.vehicle,
-        takeoff_floor=args.takeoff_floor or args.px4_defaults,
+        # MIS_TAKEOFF_ALT's floor is PX4's (navigator takeoff.cpp); ArduPilot has none
+        takeoff_floor=(args.takeoff_floor or args.px4_defaults) and args.autopilot == "px4",
         rc_present=args.rc,
         link_rates="px4" if args.px4_defaults else args.link_rates,
         params=_start_params(args),
@@ -330,6 +341,7 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         physics_hz=args.physics_hz,
         truth_csv=args.truth_csv,
         duration_s=args.duration,
+        lockstep=args.lockstep,
     )
     if args.home is not None:
         cfg.home_lat_deg, cfg.home_lon_deg, cfg.home_alt_m = args.home
@@ -346,7 +358,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         cfg = config_from_args(args)
-    except (KeyFileError, ParamArgError) as exc:
+        if cfg.lockstep:
+            tick_ms(cfg.physics_hz)
+    except (KeyFileError, ParamArgError, ValueError) as exc:
         print(f"sitl: error: {exc}", file=sys.stderr)
         return 2
     cfg.on_event = _say

@@ -84,9 +84,7 @@ class Offboard:
         self.set_hold(pos_ned_m, "prime")
         if not self.active:
             self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name="ras-mav-offboard",
-                                            daemon=True)
-            self._thread.start()
+            self._thread = self.ground.start_thread(self._run, "ras-mav-offboard")
         t0 = self.ground.monotonic_s()
         while self.ground.monotonic_s() - t0 < min_s or self.sent < 5:
             self.ground.sleep(0.02)
@@ -126,7 +124,7 @@ class Offboard:
         """Stop sending (the autopilot will fail safe if still in offboard)."""
         self._stop.set()
         if self._thread is not None:
-            self._thread.join(2.0)
+            self.ground.join(self._thread, 2.0)
 
     def send_setpoint(self, index: int, phase: str, t_s: float, pos: np.ndarray,
                       vel: np.ndarray, acc: np.ndarray, fb: np.ndarray,
@@ -141,9 +139,10 @@ class Offboard:
         except Exception:
             boot_ms = 0
         p = pos + fb
+        wire = p + np.array([0.0, 0.0, self.telemetry.home_d_m])  # heights are from home
         msg = self.link._mav.set_position_target_local_ned_encode(
             boot_ms, ident.sysid, ident.compid, protocol.MAV_FRAME_LOCAL_NED, type_mask,
-            float(p[0]), float(p[1]), float(p[2]), float(vel[0]), float(vel[1]),
+            float(wire[0]), float(wire[1]), float(wire[2]), float(vel[0]), float(vel[1]),
             float(vel[2]), float(acc[0]), float(acc[1]), float(acc[2]), 0.0, 0.0)
         frame = self.link.send(msg)
         self.sent += 1
@@ -196,7 +195,11 @@ class Offboard:
             if k >= len(s):
                 with self._lock:
                     if self._stream is s:
-                        self._hold = s.pos_ned_m[-1] + fb
+                        # the plan's last point, without the follower's last correction:
+                        # the autopilot's own position loop holds it (PX4's has an
+                        # integrator; a correction frozen there offset the hold by 5 cm
+                        # on the PX4-like SITL and failed the stay)
+                        self._hold = s.pos_ned_m[-1].copy()
                         self._hold_phase = "stay"
                         self._stream = None
                 next_hold = ground.monotonic_s()
