@@ -43,7 +43,8 @@ def _fly(tmp_path: Path, air: AirSample, start=(0.5, 2.5), sitl_args: tuple[str,
     plan = solve_mission(m).plan
     assert plan is not None
     req = FlightRequest(m, plan, air, (), SPEED, False, tmp_path / "f.mcap",
-                        tmp_path / "truth.csv", tmp_path / "pids", sitl_args)
+                        tmp_path / "truth.csv", tmp_path / "pids",
+                        ("--vehicle", "ideal", *sitl_args))  # the loop [flight] autopilot models
     out = fly(req)
     return m, out, judge_truth(req.truth_csv, m), req.log
 

@@ -67,6 +67,12 @@ def position_tolerance(mission: Mission) -> float:
     return POS_TOL_SIGMA * mission.flight.air.noise_pos_m / mission.frame.m_per_unit
 
 
+def rest_tolerance(mission: Mission) -> float:
+    """|v| that counts as at rest at the end: the target's v_tol with robust flight (the
+    truth's own reach test; gusts keep the vehicle moving), else FLOWN_REST_TOL."""
+    return mission.problem.target.v_tol if mission.flight.robust else FLOWN_REST_TOL
+
+
 def judged_problem(mission: Mission) -> Problem:
     """The problem positions are judged against: target shrunk, boxes inflated by the
     position tolerance (robust), else the mission's own."""
@@ -175,7 +181,7 @@ def flown_verdict(mission: Mission, t_s: np.ndarray, pos_ned_m: np.ndarray,
     pos, vel = interp_track(t_s, pos_ned_m, vel_ned_mps, window.t0_vehicle_s + sample_t)
     samples = ned_track_to_field(mission.frame, pos, vel)
     verdict = check_trajectory(judged_problem(mission), samples, None, window.step_s,
-                               rest_tol=FLOWN_REST_TOL, bound_tol=FLOWN_BOUND_TOL)
+                               rest_tol=rest_tolerance(mission), bound_tol=FLOWN_BOUND_TOL)
     extra: dict[str, Any] = {}
     if mission.flight.robust:
         flown_u = np.abs(np.diff(samples[:, [1, 3]], axis=0)) / window.step_s \
