@@ -1,4 +1,4 @@
-"""fly's temporary log `.NAME.ras-mav-PID.XXXXXXXX.part`: a stale one is removed by a later fly.
+"""fly's temporary log `.NAME.ras-mav-PID.<random>.part`: a later fly removes a stale one.
 
 A ground killed before its vehicle first answers leaves its temporary log behind. The next
 `fly` to the same log name removes those older than a minute whose process is gone, and

@@ -27,23 +27,15 @@ from pathlib import Path
 from ras_mav.clock import WALL, Clock
 from ras_mav.errors import LinkError
 from ras_mav.lockstep import LockstepClock
-from ras_mav.mission import Mission
+from ras_mav.mission import Disturbances, Mission
 from ras_mav.plan import Plan
 
 _TAKEOFF_ALLOWANCE_S = 40.0  # vehicle seconds for takeoff, going to the start, landing
 LOCK_TIMEOUT_S = 10.0  # wall seconds for the lockstep SITL's first step marker
 
 
-@dataclass(frozen=True)
-class AirSample:
-    """One air level at one seed, in vehicle units."""
-
-    wind_ne_mps2: tuple[float, float] = (0.0, 0.0)
-    gust_mps2: float = 0.0
-    noise_pos_m: float = 0.0
-    noise_vel_mps: float = 0.0
-    lag_s: float = 0.0
-    seed: int = 0
+# One air level at one seed, in vehicle units: the mission's own disturbance record.
+AirSample = Disturbances
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ The log is recorded into a temporary file beside `--log` and renamed over it whe
 vehicle first answers: a bad URL or a silent endpoint never touches a previous log (a
 silent endpoint's record is kept only where no log was before), while a ground killed
 mid-flight still leaves its truncated log at the `--log` path. The temporary name is
-`.NAME.ras-mav-PID.XXXXXXXX.part`; a ground killed before its vehicle answered leaves one,
+`.NAME.ras-mav-PID.<random>.part`; a ground killed before its vehicle answered leaves one,
 which a later `fly` to the same log removes once it is older than STALE_TEMP_S and its
 process is gone.
 """
