@@ -188,8 +188,11 @@ def test_generated_logs_and_bombs_in_bounded_memory(tmp_path, cli):
         r = cli("analyze", str(path), "--json")
         assert r.returncode == 2, (name, r.stdout, r.stderr)
         assert str(path) in one_line(r), name
-    probe = ("import resource, sys; from ras_mav.cli.main import main; rc = main(sys.argv[1:]);"
-             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024, rc)")
+    # VmHWM, not ru_maxrss: a child keeps its parent's ru_maxrss across fork and exec, so
+    # under a big pytest process ru_maxrss reports the parent's peak, not the child's.
+    probe = ("import sys; from ras_mav.cli.main import main; rc = main(sys.argv[1:]);"
+             "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM')];"
+             "print(int(hwm[0].split()[1]) // 1024, rc)")
     r = subprocess.run([sys.executable, "-c", probe, "analyze",
                         str(tmp_path / "zstd-bomb-1GiB.mcap")],
                        capture_output=True, text=True, timeout=60)

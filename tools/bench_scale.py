@@ -8,7 +8,7 @@ Planners: the default (route-lp), rrt-paper, astar, prm, apf, and OMPL's control
 `ompl` imports (tools/bench_ompl.py; judged by our verifier, like every other). Each run is
 one subprocess (this file with --worker), so a planner that ignores its time limit is killed
 at the limit plus a grace and counted as a time-out, and its peak memory is its own: the
-growth of the process's peak RSS during planning (ru_maxrss after minus before the call).
+growth of the process's peak RSS during planning (VmHWM after minus before the call).
 Columns: runs, solved (the planner's status), verified (ras_mav.verify, continuous avoid),
 median and p90 planning time over all runs (a failed run counts with the time it took),
 peak memory (median MB), and the flight time of verified plans over the obstacle-free
@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -49,7 +48,9 @@ _GRACE_S = 20.0
 
 
 def _peak_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+    """This process's peak RSS (VmHWM: ru_maxrss would carry the parent's peak over exec)."""
+    with open("/proc/self/status") as f:
+        return next(int(ln.split()[1]) for ln in f if ln.startswith("VmHWM")) / 1024.0
 
 
 def worker(family: str, size: float, count: int, seed: int, planner: str,

@@ -1,7 +1,7 @@
 """Peak memory (max RSS) of each command on the largest input its limits let through.
 
 Each case runs `ras-mav ...` in a fresh child process and reports its own
-getrusage(RUSAGE_SELF).ru_maxrss, the wall time and the exit status. The inputs are made
+peak RSS (VmHWM), the wall time and the exit status. The inputs are made
 here: a 100,000-step plan (the most a plan file may hold), a 200,000-setpoint compile
 (the cap), a plan file at the 16 MiB limit made of one long list (the worst shape for the
 JSON parser), a mission at 1 MiB, 200 boxes (the cap), a zstd chunk that inflates to 1 GiB,
@@ -22,9 +22,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests" / "corpus"))
-PROBE = ("import resource, sys; from ras_mav.cli.main import main; rc = main(sys.argv[1:]);"
-         "sys.stdout.flush(); print('RSS', resource.getrusage(resource.RUSAGE_SELF)"
-         ".ru_maxrss // 1024, rc, file=sys.stderr)")
+# VmHWM (this process's own peak), not ru_maxrss, which a child inherits from its parent
+PROBE = ("import sys; from ras_mav.cli.main import main; rc = main(sys.argv[1:]);"
+         "sys.stdout.flush(); hwm = [ln for ln in open('/proc/self/status')"
+         " if ln.startswith('VmHWM')];"
+         "print('RSS', int(hwm[0].split()[1]) // 1024, rc, file=sys.stderr)")
 
 
 def measure(*args: str) -> tuple[int, int, float]:
