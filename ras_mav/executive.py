@@ -15,12 +15,15 @@ autopilot's hold. The flown track is judged last, by the one flown verdict.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 from ras_mav.flight import arming, ending, preflight, setup
 from ras_mav.flight.arming import refused as _refused
 from ras_mav.flight.conclusion import conclude
 from ras_mav.flight.follower import PathFollower
+from ras_mav.flight.replan import replan_config
+from ras_mav.flight.replanning import ReplanningStream
 from ras_mav.flight.result import FlightResult
 from ras_mav.flight.topics import FlightTopics, progress_line
 from ras_mav.flight.transit_phase import planned_stream, replanned_if_drifted
@@ -31,6 +34,7 @@ from ras_mav.link.telemetry import VehicleState
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
 from ras_mav.plan import Plan
+from ras_mav.planning.robust import budget_for
 from ras_mav.record import schemas
 from ras_mav.record.writer import Recorder
 from ras_mav.setpoints import SetpointStream
@@ -78,6 +82,7 @@ class _Flight:
         self.stream: SetpointStream | None = None
         self.transit: Transit | None = None
         self.streamed = False  # the stream (transit, then plan) began: the vehicle flew
+        self.budget = budget_for(mission)
         self.failsafe_hold, self.as_gcs = False, False
         self.guard = preflight.ParamGuard()
         self.takeoff_alt_m = mission.frame.alt_m
@@ -132,6 +137,13 @@ class _Flight:
         setup.use_home(self.v, self.topics)
         self.limits, self.takeoff_alt_m = setup.limits_and_params(
             self.link, self.v, self.m, self.guard, self.failsafe_hold, self.topics)
+        self.budget = budget_for(self.m, self.limits.accel_max_mps2)
+        if not self.budget.feasible:
+            raise Abort(f"preflight: cannot hold the spec: {self.budget.why}")
+        for line in self.budget.lines():
+            self.topics.say(line)
+        self.m = dataclasses.replace(self.m, flight=dataclasses.replace(  # the air's headroom
+            self.m.flight, headroom=self.budget.headroom))
         self.transit, self.stream = planned_stream(self.m, self.plan,
                                                    self.v.state("preflight"), self.limits,
                                                    self.topics)
@@ -175,8 +187,17 @@ class _Flight:
     def _stream(self) -> None:
         stream = self._compiled()
         self._enter("stream")
-        self.v.watch(lambda: self.off.wait_stream(0.0), stream.duration_s + 10.0, "stream",
-                     track=True)
+        if not self.budget.robust:
+            self.v.watch(lambda: self.off.wait_stream(0.0), stream.duration_s + 10.0,
+                         "stream", track=True)
+            return
+        cfg = replan_config(self.budget, self.limits.accel_max_mps2)
+        self.topics.say(cfg.describe())
+        flight = ReplanningStream(self.m, self.budget, self.limits, cfg, self.v, self.topics)
+        try:
+            flight.fly(stream, started=True)
+        finally:
+            self.stream = flight.flown or stream
 
     def _stay(self) -> None:
         self._enter("stay")

@@ -8,14 +8,21 @@ in the message) before anything is allocated from it. Layout, with defaults:
     [dynamics]  tau_s = 0.1, u_max = 1.0, v_max = 1.0
     [field]     x = [0, 5], y = [0, 5]
     [[unsafe]]  x = [lo, hi], y = [lo, hi]        (any number, also none)
-    [target]    x = [4, 5], y = [4, 5], v_tol = 0.1
+    [target]    x = [4, 5], y = [4, 5], v_tol = 0.1, settle_margin = half the smaller
+                half-width (the plan ends at rest that far inside the target)
     [start]     x, y (required), vx = 0, vy = 0
     [avoid]     strength = "continuous" | "sample", margin = 0.0
     [planner]   name (default: the default planner), seed = 0, time_limit_s, and the
                 planner's own parameters; [planner.<other>] tables for other planners
     [frame]     m_per_unit = 1, origin_ned_m = [0, 0], x_axis = "east", y_axis = "north",
                 alt_m = 2, rate_hz = 50
-    [flight]    stay_s = 5, speed = 1, land = true, track_error_max_m = 1.0, headroom = 0.8
+    [flight]    stay_s = 5, speed = 1, land = true, track_error_max_m = 1.0, headroom = 0.8,
+                robust = true, autopilot = "ideal" | "px4"
+    [flight.air]  level = "moderate", wind_ne_mps2, gust_mps2, gust_tau_s, noise_pos_m, lag_s:
+                the air the flight expects (ras_mav/robust/air.py); with robust = true it sets
+                the clearance margin, the headroom, the replanning thresholds and the flown
+                verdict's position tolerance; robust = false is today's open-loop flight
+                (fixed headroom, no settle margin, no replanning)
     [flight.disturbances]  wind_ne_mps2 = [0, 0], gust_mps2 = 0, noise_pos_m = 0,
                 noise_vel_mps = 0, lag_s = 0, seed = 0
 """
@@ -34,6 +41,7 @@ from ras_mav.errors import MissionError
 from ras_mav.frames import AXES, FieldFrame
 from ras_mav.model import AvoidStrength, Box, DoubleIntegrator, Problem, Target
 from ras_mav.planning import registry
+from ras_mav.robust import Air, parse_air, settle_margin_default
 
 # key path -> (lo, hi, unit): the range every mission number must lie in (closed).
 RANGES: dict[str, tuple[float, float, str]] = {
@@ -51,6 +59,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "flight.stay_s": (0.0, 3600.0, "s"),
     "flight.speed": (0.01, 100.0, "x"),
     "flight.track_error_max_m": (1e-3, 1e3, "m"),
+    "target.settle_margin": (0.0, 1e4, "units"),
     "flight.disturbances.wind_ne_mps2": (-100.0, 100.0, "m/s²"),
     "flight.disturbances.gust_mps2": (0.0, 100.0, "m/s²"),
     "flight.disturbances.noise_pos_m": (0.0, 100.0, "m"),
@@ -110,6 +119,12 @@ class FlightConfig:
     headroom: float = 0.8  # the stream uses at most this share of the accel and speed limits
     #                        limit (time is stretched to fit); the rest is for corrections
     disturbances: Disturbances = field(default_factory=Disturbances)
+    air: Air = field(default_factory=lambda: parse_air(None))  # the air the flight expects
+    robust: bool = True  # margin, headroom and settle from the air, replanning in flight
+    autopilot: str = "ideal"  # whose position loop the robust model uses: "ideal" | "px4"
+
+
+AUTOPILOTS = ("ideal", "px4")
 
 
 @dataclass(frozen=True)
@@ -121,6 +136,7 @@ class Mission:
     flight: FlightConfig
     path: Path | None = None
     text: str = ""  # the file as read, for the flight log's attachment
+    settle_margin: float = 0.0  # field units: the plan ends at rest this far inside the target
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -174,11 +190,16 @@ def parse_mission(
         unsafe.append(box)
 
     tgt_t = r.table(data, "target")
-    r.known(tgt_t, "target", {"x", "y", "v_tol"})
+    r.known(tgt_t, "target", {"x", "y", "v_tol", "settle_margin"})
     tbox = Box(*r.interval(tgt_t, "target.x", (4.0, 5.0)), *r.interval(tgt_t, "target.y",
                                                                         (4.0, 5.0)))
     r.inside(tbox, field_box, "target")
     target = Target(tbox, r.ranged(tgt_t, "target.v_tol", 0.1))
+    settle = r.ranged(tgt_t, "target.settle_margin", settle_margin_default(target))
+    half = min(tbox.x_hi - tbox.x_lo, tbox.y_hi - tbox.y_lo) / 2
+    if settle >= half:
+        raise MissionError(src, "target.settle_margin",
+                           f"a margin below the target's smaller half-width {half:g}", settle)
 
     start_t = r.table(data, "start", required=True)
     r.known(start_t, "start", {"x", "y", "vx", "vy"})
@@ -205,14 +226,16 @@ def parse_mission(
     problem = Problem(dyn, field_box, tuple(unsafe), target, np.array(x0),
                       AvoidStrength(strength), margin)
 
+    flight = _flight(r, r.table(data, "flight"))
     return Mission(
         name=name,
         problem=problem,
         planner=_planner(r, r.table(data, "planner")),
         frame=_frame(r, data),
-        flight=_flight(r, r.table(data, "flight")),
+        flight=flight,
         path=path,
         text=text,
+        settle_margin=settle if flight.robust else 0.0,
     )
 
 
@@ -311,14 +334,15 @@ def _frame(r: _Reader, data: dict[str, Any]) -> FieldFrame:
 
 def _flight(r: _Reader, t: dict[str, Any]) -> FlightConfig:
     r.known(t, "flight", {"stay_s", "speed", "land", "track_error_max_m", "headroom",
-                          "disturbances"})
+                          "disturbances", "air", "robust", "autopilot"})
     d = r.table(t, "disturbances", key_path="flight.disturbances")
     r.known(d, "flight.disturbances", {"wind_ne_mps2", "gust_mps2", "noise_pos_m",
                                        "noise_vel_mps", "lag_s", "seed"})
     wind = r.pair(d, "flight.disturbances.wind_ne_mps2", "[north, east] in m/s²")
-    land = t.get("land", True)
-    if not isinstance(land, bool):
-        raise MissionError(r.src, "flight.land", "true or false", land)
+    land, robust = t.get("land", True), t.get("robust", True)
+    for key, flag in (("land", land), ("robust", robust)):
+        if not isinstance(flag, bool):
+            raise MissionError(r.src, f"flight.{key}", "true or false", flag)
     return FlightConfig(
         stay_s=r.ranged(t, "flight.stay_s", 5.0),
         speed=r.ranged(t, "flight.speed", 1.0),
@@ -333,6 +357,9 @@ def _flight(r: _Reader, t: dict[str, Any]) -> FlightConfig:
             lag_s=r.ranged(d, "flight.disturbances.lag_s", 0.0),
             seed=r.integer(d, "flight.disturbances.seed", 0),
         ),
+        air=parse_air(t.get("air"), r.src, "flight.air"),
+        robust=robust,
+        autopilot=r.choice(t, "flight.autopilot", list(AUTOPILOTS), "ideal"),
     )
 
 

@@ -153,6 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SIGMA[,TAU_S]",
         help="gust acceleration std (m/s^2) and correlation time (s)",
     )
+    p.add_argument(
+        "--gust-pulse",
+        type=_floats(4, "gust-pulse"),
+        default=(),
+        metavar="T_S,DUR_S,N,E",
+        help="a gust pulse: N,E m/s^2 from T_S for DUR_S seconds of simulated time",
+    )
     p.add_argument("--noise-pos", type=_ranged(0, 100), default=0.0, metavar="M")
     p.add_argument("--noise-vel", type=_ranged(0, 100), default=0.0, metavar="MPS")
     p.add_argument("--lag-s", type=_ranged(0, 10), default=0.0, metavar="S",
@@ -308,6 +315,7 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         wind_ne_mps2=tuple(args.wind),
         gust_sigma_mps2=args.gust[0],
         gust_tau_s=args.gust[1],
+        pulse=tuple(args.gust_pulse),
         noise_pos_m=args.noise_pos,
         noise_vel_mps=args.noise_vel,
         lag_s=args.lag_s,

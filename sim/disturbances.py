@@ -22,6 +22,8 @@ class DisturbanceConfig:
         standard deviation and correlation time. noise_pos_m / noise_vel_mps: white Gaussian
         noise on reported position and velocity (the truth is never noisy). lag_s: time
         constant of a first-order lag between commanded and applied acceleration.
+        pulse: (t_s, duration_s, north, east): a deterministic gust pulse, that acceleration
+        from t_s to t_s + duration_s of simulated time since start (empty: none).
     """
 
     wind_ne_mps2: tuple[float, float] = (0.0, 0.0)
@@ -31,6 +33,7 @@ class DisturbanceConfig:
     noise_vel_mps: float = 0.0
     lag_s: float = 0.0
     seed: int = 0
+    pulse: tuple[float, ...] = ()
 
 
 class Disturbances:
@@ -44,13 +47,20 @@ class Disturbances:
         self._gust_mps2 = np.zeros(2)
         self._wind_mps2 = np.array([config.wind_ne_mps2[0], config.wind_ne_mps2[1], 0.0])
         self._applied_mps2 = np.zeros(3)
-        self._active = bool(np.any(self._wind_mps2) or config.gust_sigma_mps2 > 0.0)
+        self._active = bool(np.any(self._wind_mps2) or config.gust_sigma_mps2 > 0.0
+                            or config.pulse)
+        self._t_s = 0.0
 
     def accel_mps2(self, dt_s: float) -> np.ndarray | None:
         """Disturbance acceleration for the next step, or None when there is none."""
         if not self._active:
             return None
         out = self._wind_mps2.copy()
+        self._t_s += dt_s
+        if self.config.pulse:
+            t0, dur, n, e = self.config.pulse
+            if t0 <= self._t_s < t0 + dur:
+                out[:2] += (n, e)
         sigma = self.config.gust_sigma_mps2
         if sigma > 0.0:
             # exact discretisation of the OU process over dt_s

@@ -28,7 +28,7 @@ _PLAN, _FLOWN, _BASE = "tab:blue", "tab:orange", "0.45"
 class Marker:
     t_s: float
     label: str
-    kind: str  # "mode", "failsafe", "violation"
+    kind: str  # "mode", "failsafe", "violation", "replan"
 
 
 def _png(fig: plt.Figure) -> bytes:
@@ -40,7 +40,8 @@ def _png(fig: plt.Figure) -> bytes:
 
 
 def _mark(ax: plt.Axes, markers: list[Marker], label_top: bool = True) -> None:
-    colors = {"mode": "0.35", "failsafe": "tab:red", "violation": "crimson"}
+    colors = {"mode": "0.35", "failsafe": "tab:red", "violation": "crimson",
+              "replan": "tab:purple"}
     lo, hi = ax.get_xlim()
     for m in markers:
         if not lo <= m.t_s <= hi:
@@ -55,9 +56,11 @@ def _mark(ax: plt.Axes, markers: list[Marker], label_top: bool = True) -> None:
 def field_figure(problem: Problem, plan: Plan | None, flown_xy: np.ndarray,
                  violation_xy: tuple[float, float] | None = None,
                  baseline_xy: np.ndarray | None = None, title: str = "",
-                 transit: Plan | None = None) -> bytes:
+                 transit: Plan | None = None,
+                 replans_xy: list[np.ndarray] | None = None) -> bytes:
     """Field, boxes and target; planned path dashed (the transit to its start dotted),
-    flown path solid (all of its airborne time), start, violation."""
+    flown path solid (all of its airborne time), start, violation, and each plan made in
+    flight (dotted purple, its start marked)."""
     fig, ax = plt.subplots(figsize=(6.2, 6.4))
     draw_field(ax, problem)
     if transit is not None and transit.n_steps:
@@ -67,6 +70,10 @@ def field_figure(problem: Problem, plan: Plan | None, flown_xy: np.ndarray,
     if plan is not None:
         d = dense_path(plan)
         ax.plot(d[:, 0], d[:, 1], "--", color=_PLAN, linewidth=1.6, label="planned", zorder=4)
+    for i, r in enumerate(replans_xy or []):
+        ax.plot(r[:, 0], r[:, 1], ":", color="tab:purple", linewidth=2.2, zorder=6,
+                label="replanned" if i == 0 else None)
+        ax.plot(r[0, 0], r[0, 1], ">", color="tab:purple", markersize=7, zorder=7)
     if baseline_xy is not None and len(baseline_xy):
         ax.plot(baseline_xy[:, 0], baseline_xy[:, 1], "-", color=_BASE, linewidth=1.4,
                 label="baseline flown", zorder=4)

@@ -17,7 +17,7 @@ import numpy as np
 from ras_mav.analyze import figures as drawing
 from ras_mav.analyze import spec as spec_check
 from ras_mav.analyze.export import write_atomic
-from ras_mav.analyze.metrics import mode_changes
+from ras_mav.analyze.metrics import mode_changes, replan_paths
 from ras_mav.analyze.report import FlightReport, _f
 
 _CSS = """
@@ -71,9 +71,10 @@ def figures(report: FlightReport, baseline: FlightReport | None = None) -> dict[
     out = {"field": drawing.field_figure(prob, r.log.plan, r.flown_xy(), viol_xy,
                                    baseline.flown_xy() if baseline else None,
                                    f"{r.mission.name}: planned vs flown ({verdict})",
-                                   transit=spec_check.transit_of(r.log))}
-    markers = [drawing.Marker(e.t_s, e.text, "failsafe" if e.kind == "failsafe" else "mode")
-               for e in mode_changes(r.events)]
+                                   transit=spec_check.transit_of(r.log),
+                                   replans_xy=replan_paths(r.log))}
+    markers = [drawing.Marker(e.t_s, e.text, e.kind if e.kind in ("failsafe", "replan")
+                              else "mode") for e in mode_changes(r.events)]
     if fv is not None:
         markers.append(drawing.Marker(fv["t_s"], f"{fv['check']} violated", "violation"))
     s, tau = r.spec.samples, r.spec.tau_s

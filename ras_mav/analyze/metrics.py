@@ -265,9 +265,23 @@ def timeline(log: FlightLog, timing: Timing) -> list[Event]:
         kind = ("failsafe" if "failsafe" in text.lower()
                 else "statustext" if rec.get("name") == "vehicle" else "log")
         events.append(Event(at(mono), kind, text))
+    for m in log.messages.get(schemas.PLAN_REPLAN, []):
+        d = m.data
+        events.append(Event(at(int(d.get("t_mono_ns", 0))), "replan",
+                            f"{d.get('action', 'replan')}: {d.get('reason', '')}"))
     events.sort(key=lambda e: e.t_s)
     return events
 
 
+def replan_paths(log: FlightLog) -> list[np.ndarray]:
+    """The positions (K, 2), field units, of each plan made in flight (/plan/replan)."""
+    out = []
+    for m in log.messages.get(schemas.PLAN_REPLAN, []):
+        states = np.asarray(m.data.get("states") or [], float)
+        if states.ndim == 2 and states.shape[1] == 4:
+            out.append(states[:, [0, 2]])
+    return out
+
+
 def mode_changes(events: list[Event]) -> list[Event]:
-    return [e for e in events if e.kind in ("mode", "failsafe")]
+    return [e for e in events if e.kind in ("mode", "failsafe", "replan")]

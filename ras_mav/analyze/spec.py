@@ -237,8 +237,12 @@ def check_flown(log: FlightLog, mission: Mission, track: Track, timing: Timing) 
     first_v = max(timing.t0_vehicle_s, float(track.t_s.min()))
     if first_v > timing.t0_vehicle_s + step_v:
         notes.append(f"telemetry starts {first_v - timing.t0_vehicle_s:.2f} s after the stream")
+    sp = log.setpoints
+    keep = np.array([ph == "stream" for ph in sp.phase], bool)
+    cmd = flown.Commanded(np.nan_to_num(sp.acc_ned_mps2[keep]),
+                          np.nan_to_num(sp.feedback_ned_m[keep]))
     judged = flown.flown_verdict(mission, track.t_s, track.pos_ned_m, track.vel_ned_mps,
-                                 window)
+                                 window, cmd)
     verdict, samples, sample_t = judged.verdict, judged.samples, judged.sample_t_s
     # Per-box clearance on every telemetry sample in the window (the whole airborne span
     # when the log has one: the transit and the landing too), plus the tau samples.

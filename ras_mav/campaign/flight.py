@@ -49,6 +49,7 @@ class FlightRequest:
     log: Path
     truth_csv: Path
     pidfile: Path
+    sitl_args: tuple[str, ...] = ()  # more `python -m sim` options (e.g. --gust-pulse)
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,7 @@ def fly(req: FlightRequest) -> FlightOutcome:
         up, down = _faults(req.relay_faults, speed)
         relay = Relay(("127.0.0.1", gcs), up, down, seed=a.seed).start()
     sitl = SitlProcess(options, relay.vehicle_port if relay else gcs, req.truth_csv,
-                       extra_args=("--duration", f"{cap_s:.0f}"))
+                       extra_args=("--duration", f"{cap_s:.0f}", *req.sitl_args))
     link_error = ""
     try:
         sitl.start()

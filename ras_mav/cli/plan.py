@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         result = solve_mission(mission, planner=name, params=choice.params, seed=args.seed,
                                x0=x0)
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
+    robust = _robust_summary(mission, result, name, choice.params, args.seed, x0)
     verdict = verify(problem, result.plan) if result.plan is not None else None
     files: list[Path] = []
     if result.plan is not None and verdict is not None:
@@ -72,12 +73,40 @@ def run(args: argparse.Namespace) -> int:
         "contingency_fraction": (contingency_fraction(problem, result.plan)
                                  if result.plan is not None else None),
         "files": [str(f) for f in files],
+        "robust": robust,
     }
     if args.json:
         print_json(summary)
     else:
         _print_summary(summary, verdict)
     return 0 if ok else 1
+
+
+def _robust_summary(mission, result, name, params, seed, x0) -> dict:
+    """What the declared air made planning use, and the settle point's time cost against
+    the plan to the target's edge (planned the same way)."""
+    from ras_mav.planning.robust import budget_for
+    from ras_mav.planning.settle import settle_depth
+
+    budget = budget_for(mission)
+    out: dict = {"lines": budget.lines(), "margin_field": budget.margin_field,
+                 "headroom": budget.headroom, "settle_margin": mission.settle_margin}
+    if not budget.feasible:
+        out["lines"].append(f"cannot hold: {budget.why}")
+    problem = mission.problem if x0 is None else mission.problem.with_start(x0)
+    if result.plan is not None and mission.settle_margin > 0:
+        edge = solve_mission(mission, planner=name, params=params, seed=seed, x0=x0,
+                             settle=False)
+        depth = settle_depth(problem, result.plan)
+        line = f"settle: at rest {depth:.3f} field units inside the target"
+        if edge.plan is not None:
+            cost = result.plan.duration_s - edge.plan.duration_s
+            out["settle_cost_s"] = cost
+            line += (f" (settle margin {mission.settle_margin:g}); costs {cost:+.1f} s over "
+                     f"the plan to the target's edge ({edge.plan.duration_s:.1f} s)")
+        out["settle_depth"] = depth
+        out["lines"].append(line)
+    return out
 
 
 def _print_summary(s: dict, verdict) -> None:
@@ -96,5 +125,7 @@ def _print_summary(s: dict, verdict) -> None:
         print(f"  verifier: {'VERIFIED' if verdict.ok else 'FAILED'}")
         for line in verdict.summary_lines():
             print("  " + line)
+    for line in s["robust"]["lines"]:
+        print("  " + line)
     for f in s["files"]:
         print(f"  wrote {f}")

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from ras_mav.flight.result import FlightResult, concluded
 from ras_mav.flight.topics import FlightTopics
 from ras_mav.flight.vehicle import Vehicle
-from ras_mav.flight.verdict import judge_flight
+from ras_mav.flight.verdict import Commanded, judge_flight
 from ras_mav.mission import Mission
 from ras_mav.plan import Plan
 from ras_mav.setpoints import SetpointStream
@@ -15,8 +17,10 @@ from ras_mav.verify import Verdict
 def flown_verdict(m: Mission, plan: Plan, s: SetpointStream, topics: FlightTopics,
                   v: Vehicle) -> Verdict | None:
     """The one flown verdict on the recorded states, written to the log's /check/results."""
+    cmd = Commanded(np.array([a for a, _ in topics.commanded]).reshape(-1, 3),
+                    np.array([f for _, f in topics.commanded]).reshape(-1, 3))
     verdict = judge_flight(m, topics.states, v.t0_s, s.duration_s + m.flight.stay_s,
-                           plan.tau_s * s.stretch, stretch=s.stretch,
+                           plan.tau_s * s.stretch, cmd, stretch=s.stretch,
                            max_track_error_m=v.watchdog.max_track_error_m)
     if verdict is not None:
         topics.flown_verdict(verdict)

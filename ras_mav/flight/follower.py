@@ -35,6 +35,13 @@ class PathFollower:
         self._integral = np.zeros(3)
         self._last_t_s: float | None = None
 
+    def carried_to(self, stream: SetpointStream) -> PathFollower:
+        """A follower on `stream` (a splice of this one's) that keeps this one's integral, so
+        that the correction stays continuous across the splice."""
+        new = PathFollower(stream, self.gains)
+        new._integral, new._last_t_s = self._integral.copy(), self._last_t_s
+        return new
+
     def planned_at(self, t_stream_s: float) -> np.ndarray:
         """The planned position (3,) at stream time t, linear between setpoints."""
         s = self.stream

@@ -40,6 +40,7 @@ class FlightTopics:
         self.rec, self.clock = rec, clock
         self.progress = progress or (lambda line: None)
         self.states: list[VehicleState] = []
+        self.commanded: list[tuple[np.ndarray, np.ndarray]] = []  # stream (acc, feedback)
 
     def state(self, st: VehicleState) -> None:
         self.states.append(st)
@@ -56,6 +57,8 @@ class FlightTopics:
         self.rec.log(text, level, name="vehicle")
 
     def setpoint(self, s: Sent) -> None:
+        if s.phase == "stream":
+            self.commanded.append((s.acc_ned_mps2, s.feedback_ned_m))
         self.rec.message(schemas.SETPOINT, {
             "index": s.index, "phase": s.phase, "t_s": s.t_s, "t_mono_ns": s.frame.t_mono_ns,
             "tx_index": s.frame.index, "pos_ned_m": s.pos_ned_m, "vel_ned_mps": s.vel_ned_mps,

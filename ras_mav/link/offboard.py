@@ -76,6 +76,7 @@ class Offboard:
         self._stream: SetpointStream | None = None
         self._stream_t0_s = 0.0
         self._stream_phase = "stream"
+        self._start_k = 0
         self._feedback: Feedback | None = None
         self._stream_done = threading.Event()
         self._stop = threading.Event()
@@ -121,9 +122,12 @@ class Offboard:
         return r
 
     def stream(self, stream: SetpointStream, t0_vehicle_s: float,
-               feedback: Feedback | None = None, phase: str = "stream") -> None:
-        """Begin streaming at vehicle time t0 (returns at once; see wait_stream)."""
+               feedback: Feedback | None = None, phase: str = "stream",
+               start_index: int = 0) -> None:
+        """Begin streaming at vehicle time t0 (returns at once; see wait_stream), from
+        setpoint start_index on (a splice: the earlier ones were sent as the old stream's)."""
         with self._lock:
+            self._start_k = start_index
             self._stream = stream
             self._stream_t0_s = t0_vehicle_s
             self._stream_phase = phase
@@ -170,9 +174,10 @@ class Offboard:
             with self._lock:
                 s, t0, feedback, phase = (self._stream, self._stream_t0_s, self._feedback,
                                           self._stream_phase)
+                start_k = self._start_k
                 hold, hold_phase = self._hold, self._hold_phase
             if s is not current:
-                current, k = s, 0
+                current, k = s, start_k
             if s is None:
                 now = ground.monotonic_s()
                 if now < next_hold:

@@ -18,11 +18,14 @@ __all__ = ["PlanResult", "PlanStatus", "StopCondition", "registry", "solve_missi
 
 def solve_mission(mission: Mission, planner: str | None = None,
                   params: PlannerParams | None = None, seed: int | None = None,
-                  x0: np.ndarray | None = None) -> PlanResult:
+                  x0: np.ndarray | None = None, settle: bool = True) -> PlanResult:
     """Run the mission's planner (or another) with its seed; the plan is tagged with both.
 
     `params` is the planner's params dataclass (defaults to the mission's when the planner is
     the mission's, else the planner's defaults); `x0` (4,) overrides the mission's start.
+    With `[flight] robust` (the default) the planner keeps the declared air's clearance
+    margin and ends at rest mission.settle_margin inside the target (planning/settle.py);
+    settle=False plans to the target's edge (the comparison `ras-mav plan` reports).
     """
     cfg = mission.planner
     name = planner or cfg.name
@@ -31,12 +34,24 @@ def solve_mission(mission: Mission, planner: str | None = None,
         params = cfg.params_for(name)
     seed = cfg.seed if seed is None else seed
     problem = mission.problem if x0 is None else mission.problem.with_start(x0)
+    real = problem
+    if mission.flight.robust:
+        from ras_mav.planning.robust import budget_for
+        from ras_mav.planning.settle import settle_problem
+
+        problem = problem.with_margin(budget_for(mission).margin_field)
+        if settle:
+            problem = settle_problem(problem, mission.settle_margin)
     stop = StopCondition(max_iterations=params.iteration_limit,
                          time_limit_s=cfg.time_limit_s)
     t0 = time.perf_counter()
     result = spec.solve(problem, params, np.random.default_rng(seed), stop)
     result.stats.setdefault("planning_time_s", time.perf_counter() - t0)
     if result.plan is not None:
+        if problem.target is not real.target:
+            from ras_mav.planning.settle import retag_reach
+
+            retag_reach(result.plan, real)
         result.plan.seed = seed
         result.plan.mission = mission.name
         result.plan.planner = name

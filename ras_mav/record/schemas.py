@@ -31,6 +31,7 @@ FIELD = "/field/obstacles"
 CHECKS = "/check/results"
 LOG = "/log"
 PHASE = "/flight/phase"
+PLAN_REPLAN = "/plan/replan"
 
 NED_FRAME = "local_ned"
 WORLD_FRAME = "world"
@@ -105,6 +106,14 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     },
     "ras_mav.Phase": _obj("ras_mav.Phase", {"t_mono_ns": _INT, "phase": _STR, "detail": _STR},
                           "The executive entered a flight phase."),
+    "ras_mav.Replan": _obj("ras_mav.Replan", {
+        "t_s": _NUM, "t_mono_ns": _INT, "action": _STR, "reason": _STR,
+        "splice_t_s": _NUM, "blend_s": _NUM, "planner": _STR, "planning_time_s": _NUM,
+        "start": {"type": "array", "items": _NUM},
+        "states": {"type": "array", "items": {"type": "array", "items": _NUM}},
+        "pos_ned_m": {"type": "array", "items": _VEC3}, "reach_index": _INT,
+    }, "A replan in flight (flight/replan.py): stream time t_s, why, the new plan (field "
+       "units) and its positions in local NED from splice_t_s on; action 'abort' has none."),
     **{f"foxglove.{t}": foxglove_schema(f"foxglove.{t}") for t in FOXGLOVE_TYPES},
 }
 
@@ -115,7 +124,7 @@ _TOPIC_SCHEMA = {
     VEHICLE_POSE: "foxglove.PoseInFrame", TF: "foxglove.FrameTransform",
     VEHICLE_FIX: "foxglove.LocationFix",
     FIELD: "foxglove.SceneUpdate", CHECKS: "ras_mav.CheckResults", LOG: "foxglove.Log",
-    PHASE: "ras_mav.Phase",
+    PHASE: "ras_mav.Phase", PLAN_REPLAN: "ras_mav.Replan",
 }
 
 
