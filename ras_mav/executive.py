@@ -18,9 +18,12 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
+import numpy as np
+
 from ras_mav.flight import arming, ending, preflight, setup
 from ras_mav.flight.arming import refused as _refused
 from ras_mav.flight.conclusion import conclude
+from ras_mav.flight.feedforward import shaped
 from ras_mav.flight.follower import PathFollower
 from ras_mav.flight.replan import replan_config
 from ras_mav.flight.replanning import ReplanningStream
@@ -137,7 +140,8 @@ class _Flight:
         setup.use_home(self.v, self.topics)
         self.limits, self.takeoff_alt_m = setup.limits_and_params(
             self.link, self.v, self.m, self.guard, self.failsafe_hold, self.topics)
-        self.budget = budget_for(self.m, self.limits.accel_max_mps2)
+        self.budget = budget_for(self.m, self.limits.accel_max_mps2,
+                                 setup.autopilot_gains(self.link, self.v, self.m, self.topics))
         if not self.budget.feasible:
             raise Abort(f"preflight: cannot hold the spec: {self.budget.why}")
         for line in self.budget.lines():
@@ -175,7 +179,9 @@ class _Flight:
                                      self._compiled(), self.limits, self.topics)
         if again is not None:
             self.transit, self.stream = again
-        stream = self._compiled()
+        stream = self.stream = shaped(self._compiled(), self.budget.loop)
+        if self.budget.robust:  # from the transit on, through the stay and the descent
+            self.off.accel_feedback = self.v.accel_correction
         lead_s = -float(stream.t_s[0])
         self._enter("transit", f"{lead_s:.2f} s to the plan's start")
         self.v.follow(PathFollower(stream), self.tel.clock.now() + STREAM_LEAD_S + lead_s)
@@ -201,16 +207,15 @@ class _Flight:
 
     def _stay(self) -> None:
         self._enter("stay")
-        final = self.plan.states[-1]
-        self.off.set_hold(stay_point(final[[0, 2]], self.m.problem.target.box, self.m.frame),
-                          "stay")
+        self.off.set_hold(self._stay_point(), "stay")
         end = self.v.t0_s + self._compiled().duration_s + self.m.flight.stay_s
         # the hold is the autopilot's: the plan's tracking bound ends with the stream (the
         # stay point is up to STAY_INSET_M from the plan's end); the verdict judges the stay
         self.v.watch(lambda: self.tel.clock.now() >= end, self.m.flight.stay_s + 10.0, "stay")
 
     def _land_or_hold(self) -> None:
-        ending.land_or_hold(self.v, self.topics, self.hold_at_end, self._enter)
+        over = self._stay_point() if self.budget.robust else None
+        ending.land_or_hold(self.v, self.topics, self.hold_at_end, self._enter, over)
 
     def _safe_hold(self, land: bool) -> None:
         self._enter("abort")
@@ -224,6 +229,10 @@ class _Flight:
     def _compiled(self) -> SetpointStream:
         assert self.stream is not None, "preflight compiles the stream"
         return self.stream
+
+    def _stay_point(self) -> np.ndarray:
+        final = self.plan.states[-1]
+        return stay_point(final[[0, 2]], self.m.problem.target.box, self.m.frame)
 
     def _tick(self) -> None:
         self.progress(progress_line(self.phase, self.tel.state, self.v.t0_s, self.m))

@@ -17,7 +17,7 @@ in the message) before anything is allocated from it. Layout, with defaults:
     [frame]     m_per_unit = 1, origin_ned_m = [0, 0], x_axis = "east", y_axis = "north",
                 alt_m = 2, rate_hz = 50
     [flight]    stay_s = 5, speed = 1, land = true, track_error_max_m = 1.0, headroom = 0.8,
-                robust = true, autopilot = "ideal" | "px4"
+                robust = true, autopilot = "px4" | "ideal"
     [flight.air]  level = "moderate", wind_ne_mps2, gust_mps2, gust_tau_s, noise_pos_m, lag_s:
                 the air the flight expects (ras_mav/robust/air.py); with robust = true it sets
                 the clearance margin, the headroom, the replanning thresholds and the flown
@@ -121,7 +121,7 @@ class FlightConfig:
     disturbances: Disturbances = field(default_factory=Disturbances)
     air: Air = field(default_factory=lambda: parse_air(None))  # the air the flight expects
     robust: bool = True  # margin, headroom and settle from the air, replanning in flight
-    autopilot: str = "ideal"  # whose position loop the robust model uses: "ideal" | "px4"
+    autopilot: str = "px4"  # whose position loop the robust model uses: "px4" | "ideal"
 
 
 AUTOPILOTS = ("ideal", "px4")
@@ -359,7 +359,7 @@ def _flight(r: _Reader, t: dict[str, Any]) -> FlightConfig:
         ),
         air=parse_air(t.get("air"), r.src, "flight.air"),
         robust=robust,
-        autopilot=r.choice(t, "flight.autopilot", list(AUTOPILOTS), "ideal"),
+        autopilot=r.choice(t, "flight.autopilot", list(AUTOPILOTS), "px4"),
     )
 
 

@@ -25,6 +25,10 @@ class FollowerGains:
     max_m: float = 0.5  # clip of the correction and of the integral's share
     window_s: float = 1.0  # how far back along the plan the nearest point is looked for
     ahead_s: float = 0.1  # and how far ahead
+    # robust flight's acceleration correction (accel_correction), m/s² per m and per m/s
+    acc_p_per_s2: float = 2.0
+    acc_d_per_s: float = 2.0
+    acc_max_mps2: float = 0.6  # its clip, per axis
 
 
 class PathFollower:
@@ -77,3 +81,18 @@ class PathFollower:
                                      -bound, bound)
         self._last_t_s = t_stream_s
         return np.clip(g.kp * err + g.ki_per_s * self._integral, -g.max_m, g.max_m)
+
+
+def accel_correction(gains: FollowerGains, ref_pos_ned_m: np.ndarray,
+                     ref_vel_ned_mps: np.ndarray, pos_ned_m: np.ndarray,
+                     vel_ned_mps: np.ndarray) -> np.ndarray:
+    """Robust flight's horizontal PD on the acceleration feed-forward (3,), down 0: PX4's
+    velocity loop (MPC_XY_VEL_P_ACC 1.8) answers a gust slowly, and a correction of the
+    position setpoint reaches the acceleration only through it; this one acts on the
+    acceleration directly and halves the gust's tracking error in the model
+    (docs/robust-flight.md §3). Clipped at acc_max_mps2 per axis."""
+    g = gains
+    a = (g.acc_p_per_s2 * (np.asarray(ref_pos_ned_m, float) - pos_ned_m)
+         + g.acc_d_per_s * (np.asarray(ref_vel_ned_mps, float) - vel_ned_mps))
+    a[2] = 0.0
+    return np.clip(a, -g.acc_max_mps2, g.acc_max_mps2)

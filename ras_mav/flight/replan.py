@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ras_mav.compiler import compile_plan
+from ras_mav.flight.feedforward import shaped
 from ras_mav.mission import Mission
 from ras_mav.model import DoubleIntegrator, Problem
 from ras_mav.plan import Plan
@@ -249,13 +250,15 @@ def splice(mission: Mission, budget: Budget, limits: VehicleLimits, stream: Setp
     d0[2] = dv0[2] = 0.0
     blend = min(blend_time_s(d0, dv0, blend_accel_mps2), max(new.duration_s, BLEND_MIN_S))
     off_p, off_v, off_a = hermite_offset(d0, dv0, blend, new.t_s)
+    new = shaped(replace(new, pos_ned_m=new.pos_ned_m + off_p, vel_ned_mps=new.vel_ned_mps
+                         + off_v, acc_ned_mps2=new.acc_ned_mps2 + off_a), budget.loop)
     t0_new = float(stream.t_s[k])
     joined = replace(
         stream,
         t_s=np.concatenate([stream.t_s[:k], t0_new + new.t_s]),
-        pos_ned_m=np.vstack([stream.pos_ned_m[:k], new.pos_ned_m + off_p]),
-        vel_ned_mps=np.vstack([stream.vel_ned_mps[:k], new.vel_ned_mps + off_v]),
-        acc_ned_mps2=np.vstack([stream.acc_ned_mps2[:k], new.acc_ned_mps2 + off_a]),
+        pos_ned_m=np.vstack([stream.pos_ned_m[:k], new.pos_ned_m]),
+        vel_ned_mps=np.vstack([stream.vel_ned_mps[:k], new.vel_ned_mps]),
+        acc_ned_mps2=np.vstack([stream.acc_ned_mps2[:k], new.acc_ned_mps2]),
         reach_t_s=t0_new + new.reach_t_s,
         notes=[*stream.notes, *new.notes])
     return Splice(joined, k, plan, t0_new, blend, planning_s)

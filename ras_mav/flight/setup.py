@@ -3,6 +3,8 @@ the flight is compiled and flown with."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from ras_mav.flight import preflight
 from ras_mav.flight.topics import FlightTopics
 from ras_mav.flight.vehicle import Vehicle
@@ -10,7 +12,9 @@ from ras_mav.link import _protocol as protocol
 from ras_mav.link.params import Params
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
+from ras_mav.planning.robust import PX4_CASCADE
 from ras_mav.record import schemas
+from ras_mav.robust import AutopilotGains
 from ras_mav.setpoints import VehicleLimits
 
 DEFAULT_LIMITS = VehicleLimits(1.0, 1.0)  # when the vehicle does not report its own
@@ -48,3 +52,30 @@ def limits_and_params(link: Link, v: Vehicle, m: Mission, guard: preflight.Param
     takeoff_alt_m = preflight.takeoff_height(params, m.frame.alt_m, guard, topics)
     preflight.stream_loss_failsafe(params, failsafe_hold, guard, topics)
     return limits, takeoff_alt_m
+
+
+def autopilot_gains(link: Link, v: Vehicle, m: Mission,
+                    topics: FlightTopics) -> AutopilotGains | None:
+    """A PX4 vehicle's own position-loop gains (its parameters; PX4's defaults for any it
+    does not answer), which the robust budget and the feed-forward shaping are derived
+    for; None for another autopilot or a non-robust flight (the mission's `[flight]
+    autopilot` model then)."""
+    ident = v.tel.identity
+    if not m.flight.robust or ident is None or ident.autopilot != protocol.MAV_AUTOPILOT_PX4:
+        return None
+    params = Params(link, ident.sysid, ident.compid)
+    d = PX4_CASCADE
+
+    def read(name: str, default: float) -> float:
+        got = params.read(name)
+        return float(got.value) if got is not None and got.value > 0.0 else default
+
+    gains = replace(d, pos_p_per_s=read("MPC_XY_P", d.pos_p_per_s),
+                    vel_p_per_s=read("MPC_XY_VEL_P_ACC", d.vel_p_per_s),
+                    vel_i_per_s2=read("MPC_XY_VEL_I_ACC", d.vel_i_per_s2),
+                    vel_d=read("MPC_XY_VEL_D_ACC", d.vel_d),
+                    att_tau_s=1.0 / read("MC_ROLL_P", 1.0 / d.att_tau_s))
+    topics.say(f"autopilot loop: MPC_XY_P {gains.pos_p_per_s:g}, MPC_XY_VEL_P/I/D_ACC "
+               f"{gains.vel_p_per_s:g}/{gains.vel_i_per_s2:g}/{gains.vel_d:g}, attitude tau "
+               f"{gains.att_tau_s:.3f} s")
+    return gains

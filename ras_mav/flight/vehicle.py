@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ras_mav.flight.follower import PathFollower
+from ras_mav.flight.follower import FollowerGains, PathFollower, accel_correction
 from ras_mav.flight.topics import FlightTopics
 from ras_mav.flight.watchdog import Abort, Observation, Watchdog
 from ras_mav.link.action import Action, ActionResult
@@ -58,6 +58,15 @@ class Vehicle:
         if st is None or self.follower is None:
             return np.zeros(3)
         return self.follower.correction(st.t_s - self.t0_s, st.pos_ned_m)
+
+    def accel_correction(self, ref_pos_ned_m: np.ndarray,
+                         ref_vel_ned_mps: np.ndarray) -> np.ndarray:
+        """follower.accel_correction from the last measured state (offboard thread)."""
+        st = self.tel.state
+        if st is None:
+            return np.zeros(3)
+        return accel_correction(FollowerGains(), ref_pos_ned_m, ref_vel_ned_mps, st.pos_ned_m,
+                                st.vel_ned_mps)
 
     def confirmed(self, r: ActionResult, seen: Callable[[Telemetry], bool],
                   vehicle_s: float) -> ActionResult:

@@ -43,6 +43,8 @@ class Sent:
 
 
 Feedback = Callable[[float, np.ndarray], np.ndarray]  # (stream t_s, planned pos) -> offset
+# (reference pos, reference vel) -> an acceleration added to the feed-forward (robust flight)
+AccelFeedback = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 def _boot_ms(clock: VehicleClock) -> int:
@@ -78,6 +80,7 @@ class Offboard:
         self._stream_phase = "stream"
         self._start_k = 0
         self._feedback: Feedback | None = None
+        self.accel_feedback: AccelFeedback | None = None  # on stream and hold setpoints
         self._stream_done = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -163,6 +166,10 @@ class Offboard:
             self.on_sent(sent)
         return sent
 
+    def _accel(self, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> np.ndarray:
+        f = self.accel_feedback
+        return acc if f is None else acc + f(pos, vel)
+
     # -- sender thread -------------------------------------------------------------------
     def _run(self) -> None:
         zero = np.zeros(3)
@@ -183,7 +190,8 @@ class Offboard:
                 if now < next_hold:
                     ground.sleep(min(next_hold - now, schedule.POLL_S))
                     continue
-                self.send_setpoint(-1, hold_phase, 0.0, hold, zero, zero, zero, DEFAULT_TYPE_MASK)
+                acc = self._accel(hold, zero, zero)
+                self.send_setpoint(-1, hold_phase, 0.0, hold, zero, acc, zero, DEFAULT_TYPE_MASK)
                 next_hold = now + 1.0 / (self.resend_hz * self.clock.rate)
                 continue
             step = schedule.next_step(self.clock.mono_at(t0 + s.t_s[k]), ground.monotonic_s(),
@@ -199,8 +207,9 @@ class Offboard:
             pos = s.pos_ned_m[k]
             fb = feedback(float(s.t_s[k]), pos) if feedback is not None else zero
             ph = phase if s.t_s[k] >= 0 else TRANSIT_PHASE  # before the plan's start
-            self.send_setpoint(k, ph, float(s.t_s[k]), pos, s.vel_ned_mps[k],
-                               s.acc_ned_mps2[k], fb, s.type_mask)
+            acc = self._accel(pos, s.vel_ned_mps[k], s.acc_ned_mps2[k])
+            self.send_setpoint(k, ph, float(s.t_s[k]), pos, s.vel_ned_mps[k], acc, fb,
+                               s.type_mask)
             k += 1
             if k >= len(s):
                 with self._lock:

@@ -8,14 +8,16 @@ margin and the fixed `[flight] headroom`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
+from ras_mav.flight.follower import FollowerGains
 from ras_mav.robust import (
     PX4_DEFAULT,
     SITL_IDEAL,
     Air,
     AutopilotGains,
+    GroundCorrection,
     Headroom,
     Loop,
     Margin,
@@ -27,7 +29,18 @@ from ras_mav.robust import (
 if TYPE_CHECKING:
     from ras_mav.mission import Mission
 
-AUTOPILOT_GAINS: dict[str, AutopilotGains] = {"ideal": SITL_IDEAL, "px4": PX4_DEFAULT}
+# The PX4 cascade's authority is its tilt limit, far above u_max: u_max binds what ras-mav
+# commands (docs/robust-flight.md §4). Its attitude response: 1 / MC_ROLL_P with PX4's
+# default 6.5 (v1.14-v1.16, the SITL's); a PX4 vehicle's own parameters replace both
+# (flight/setup.py autopilot_gains).
+PX4_CASCADE = replace(PX4_DEFAULT, att_tau_s=1.0 / 6.5, limits_command=False)
+AUTOPILOT_GAINS: dict[str, AutopilotGains] = {"ideal": SITL_IDEAL, "px4": PX4_CASCADE}
+
+
+def ground_correction() -> GroundCorrection:
+    """The executive's path-following PI (flight/follower.py FollowerGains) as the model's."""
+    g = FollowerGains()
+    return GroundCorrection(g.kp, g.ki_per_s, g.max_m, g.acc_p_per_s2, g.acc_d_per_s)
 
 
 @dataclass(frozen=True)
@@ -65,15 +78,18 @@ class Budget:
                 self.head.describe()]
 
 
-def budget_for(mission: Mission, u_max_mps2: float | None = None) -> Budget:
+def budget_for(mission: Mission, u_max_mps2: float | None = None,
+               gains: AutopilotGains | None = None) -> Budget:
     """The budget for `mission` on a vehicle whose acceleration limit is u_max_mps2 (default:
-    the mission's u_max in metres)."""
+    the mission's u_max in metres) and whose position loop has these gains (default: the
+    mission's `[flight] autopilot`); robust flight shapes the feed-forward for that loop."""
     f, problem = mission.flight, mission.problem
     if not f.robust:
         return Budget(False, problem.margin, problem.margin * mission.frame.m_per_unit,
                       f.headroom, f.air)
     u_max = u_max_mps2 or problem.dynamics.u_max * mission.frame.m_per_unit
-    loop = loop_for(f.air, AUTOPILOT_GAINS[f.autopilot])
+    loop = loop_for(f.air, gains or AUTOPILOT_GAINS[f.autopilot], ground_correction(),
+                    shaped=True)
     head = headroom_for(f.air, loop, u_max)
     margin = margin_for(f.air, loop, mission.frame, u_max)
     field = max(problem.margin, margin.margin_field)

@@ -33,7 +33,8 @@ from scipy.linalg import expm
 from ras_mav.robust.air import Air
 
 INPUTS = ("d_mps2", "n_m", "a_ref_mps2")
-OUTPUTS = ("e_m", "ev_mps", "u_fb_mps2", "fb_m")
+LEAD_INPUT = "a_lead_mps2"  # a shaped loop's advanced feed-forward a_ref(t + lead_s)
+OUTPUTS = ("e_m", "ev_mps", "u_fb_mps2", "fb_m", "u_cmd_fb_mps2")
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,10 @@ class AutopilotGains:
     pos_p_per_s: MPC_XY_P, m/s per m. vel_p_per_s: MPC_XY_VEL_P_ACC, m/s² per m/s.
     vel_i_per_s2: MPC_XY_VEL_I_ACC, m/s² per m. vel_d: MPC_XY_VEL_D_ACC, m/s² per m/s²,
     on the measured acceleration. att_tau_s: time constant of the attitude (hence
-    acceleration) response.
+    acceleration) response. limits_command: the autopilot's whole command (plan and its
+    own feedback) is clipped at u_max (the built-in ideal tracker); False: its authority
+    is the tilt limit, far above u_max (PX4: 9.8 m/s² at 45°), and u_max binds what
+    ras-mav commands (the feed-forward and the loop's answer to the ground correction).
     """
 
     name: str
@@ -52,6 +56,7 @@ class AutopilotGains:
     vel_i_per_s2: float = 0.0
     vel_d: float = 0.0
     att_tau_s: float = 0.0
+    limits_command: bool = True
 
 
 # PX4 defaults (multicopter_position_control_gain_params.yaml): MPC_XY_P 0.95,
@@ -70,6 +75,8 @@ class GroundCorrection:
     kp: float = 0.3
     ki_per_s: float = 0.8
     max_m: float = 0.5
+    acc_p_per_s2: float = 0.0  # robust flight's acceleration correction (follower.py
+    acc_d_per_s: float = 0.0  # accel_correction): m/s² per m and per m/s of error
 
 
 GROUND_CORRECTION = GroundCorrection()
@@ -85,18 +92,25 @@ class Loop:
     lag_s: float = 0.0
     autopilot_sees_noise: bool = False
     noise_rate_hz: float = 30.0  # position samples per second (LOCAL_POSITION_NED in sim/)
+    shaped: bool = False  # the feed-forward is shaped for the autopilot (feedforward.py)
+
+    @property
+    def lead_s(self) -> float:
+        """How far a shaped feed-forward is advanced: the attitude and actuator lags."""
+        return self.autopilot.att_tau_s + self.lag_s if self.shaped else 0.0
 
     def describe(self) -> str:
         g = self.ground
+        ff = f", feed-forward shaped (lead {self.lead_s:.2f} s)" if self.shaped else ""
         return (f"{self.autopilot.name} loop, ground PI {g.kp:g}/{g.ki_per_s:g}, "
-                f"lag {self.lag_s:g} s")
+                f"lag {self.lag_s:g} s{ff}")
 
 
 def loop_for(air: Air, autopilot: AutopilotGains = SITL_IDEAL,
              ground: GroundCorrection = GROUND_CORRECTION, autopilot_sees_noise: bool = False,
-             noise_rate_hz: float = 30.0) -> Loop:
+             noise_rate_hz: float = 30.0, shaped: bool = False) -> Loop:
     """The loop that flies in `air` (the actuator lag is the air's)."""
-    return Loop(autopilot, ground, air.lag_s, autopilot_sees_noise, noise_rate_hz)
+    return Loop(autopilot, ground, air.lag_s, autopilot_sees_noise, noise_rate_hz, shaped)
 
 
 @dataclass(frozen=True)
@@ -143,9 +157,12 @@ def closed_loop(loop: Loop) -> StateSpace:
 
     States present only where their gain or time constant is non-zero (so A is Hurwitz
     for a stabilising loop): e, ev, I (velocity integral), z (ground integral), a_att,
-    a_act.
+    a_act. A shaped loop (`Loop.shaped`) has a fourth input, LEAD_INPUT: its feed-forward
+    is vel_d a_ref + a_lead with a_lead = a_ref(t + lead_s) (flight/feedforward.py), and
+    u_fb is a_sp less that feed-forward.
     """
     ap, g = loop.autopilot, loop.ground
+    inputs = (*INPUTS, LEAD_INPUT) if loop.shaped else INPUTS
     names = ["e", "ev"]
     if ap.vel_i_per_s2 > 0:
         names.append("I")
@@ -155,29 +172,32 @@ def closed_loop(loop: Loop) -> StateSpace:
         names.append("a_att")
     if loop.lag_s > 0:
         names.append("a_act")
-    nx, nw = len(names), len(INPUTS)
+    nx, nw = len(names), len(inputs)
 
     def sig(name: str) -> np.ndarray:
         """Row over [x; w] selecting a state or an input (zero if absent)."""
         r = np.zeros(nx + nw)
         if name in names:
             r[names.index(name)] = 1.0
-        elif name in INPUTS:
-            r[nx + INPUTS.index(name)] = 1.0
+        elif name in inputs:
+            r[nx + inputs.index(name)] = 1.0
         return r
 
     e, ev, integ, z = sig("e"), sig("ev"), sig("I"), sig("z")
     d, n, a_ref = sig("d_mps2"), sig("n_m"), sig("a_ref_mps2")
+    a_ff = ap.vel_d * a_ref + sig(LEAD_INPUT) if loop.shaped else a_ref  # what is sent
     meas_err = -(e + n)  # p_ref - p_meas
+    a_corr = g.acc_p_per_s2 * meas_err - g.acc_d_per_s * ev
+    a_ff = a_ff + a_corr
     fb = g.kp * meas_err + g.ki_per_s * z
     n_ap = n if loop.autopilot_sees_noise else 0.0 * n
     vel_err = -ev + ap.pos_p_per_s * (fb - e - n_ap)  # v_sp - v
     lagged = [k for k in ("a_act", "a_att") if k in names]
     if lagged:
         a_app = sig(lagged[0])
-        a_sp = a_ref + ap.vel_p_per_s * vel_err + integ - ap.vel_d * (a_app + d)
+        a_sp = a_ff + ap.vel_p_per_s * vel_err + integ - ap.vel_d * (a_app + d)
     else:  # no lag: v_dot = a_sp + d, solve the algebraic loop
-        a_sp = (a_ref + ap.vel_p_per_s * vel_err + integ - ap.vel_d * d) / (1.0 + ap.vel_d)
+        a_sp = (a_ff + ap.vel_p_per_s * vel_err + integ - ap.vel_d * d) / (1.0 + ap.vel_d)
         a_app = a_sp
     a_att = sig("a_att") if "a_att" in names else a_sp
     deriv = {
@@ -189,8 +209,9 @@ def closed_loop(loop: Loop) -> StateSpace:
         "a_act": (a_att - sig("a_act")) / loop.lag_s if loop.lag_s > 0 else a_att,
     }
     AB = np.array([deriv[k] for k in names])
-    CD = np.array([e, ev, a_sp - a_ref, fb])
-    return StateSpace(AB[:, :nx], AB[:, nx:], CD[:, :nx], CD[:, nx:], tuple(names))
+    CD = np.array([e, ev, a_sp - a_ff, fb,
+                   a_corr + ap.pos_p_per_s * ap.vel_p_per_s * fb])
+    return StateSpace(AB[:, :nx], AB[:, nx:], CD[:, :nx], CD[:, nx:], tuple(names), inputs)
 
 
 def with_gust_filter(ss: StateSpace, tau_s: float) -> StateSpace:

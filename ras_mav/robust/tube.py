@@ -39,6 +39,7 @@ import numpy as np
 
 from ras_mav.frames import FieldFrame
 from ras_mav.robust._norms import (
+    _impulse,
     feedthrough,
     free_response_peak,
     l1_and_step_peak,
@@ -46,6 +47,7 @@ from ras_mav.robust._norms import (
 )
 from ras_mav.robust.air import Air
 from ras_mav.robust.closed_loop import (
+    LEAD_INPUT,
     NO_GROUND_CORRECTION,
     Loop,
     StateSpace,
@@ -151,6 +153,23 @@ def _wind_peak(loop: Loop, output: str) -> float:
     return max(step, free_response_peak(ss, output, x0 - x_ss, offset=settled))
 
 
+@lru_cache(maxsize=64)
+def plan_l1(loop: Loop, output: str) -> float:
+    """L1 norm of the plan's acceleration a_ref -> output: the worst |output| per m/s² of
+    any plan. A shaped loop feeds vel_d a_ref(t) + a_ref(t + lead_s) forward, so its kernel
+    is h_ref(t) + h_lead(t + lead_s) on t >= -lead_s (h_lead: the response to the advanced
+    input), integrated on the impulse response's own grid."""
+    ss = closed_loop(loop)
+    o, i_a = ss.outputs.index(output), ss.inputs.index("a_ref_mps2")
+    if not loop.shaped:
+        return float(l1_and_step_peak(ss)[0][o, i_a])
+    h, dt = _impulse(ss)
+    ref, lead = h[:, o, i_a], h[:, o, ss.inputs.index(LEAD_INPUT)]
+    m = int(round(loop.lead_s / dt))
+    k = np.concatenate([lead[:m], ref + np.append(lead[m:], np.zeros(m))])
+    return float(dt * np.abs(k).sum() + abs(ss.D[o, i_a] + ss.D[o, -1]))
+
+
 def _noise_std(ss: StateSpace, output: str, air: Air, rate_hz: float) -> float:
     s = air.noise_pos_m
     if s <= 0:
@@ -172,15 +191,34 @@ def headroom_for(air: Air, loop: Loop, u_max_mps2: float = 1.0,
     The command is a_ref + u_fb; |u_fb| <= peak(d -> u_fb) |wind| + k std(u_fb | gust,
     noise) + L1(a_ref -> u_fb) u_plan. Solving |a_ref| + |u_fb| <= u_max for u_plan gives
     u_plan; the feedback allowance is what the bound needs beyond the bare wind and gust.
+    An autopilot whose authority exceeds u_max (`limits_command` False) answers the wind
+    itself; u_max binds ras-mav's command: the feed-forward (1 + vel_d when shaped) plus
+    K_p K_v times the ground correction fb, bounded like u_fb (_ras_mav_headroom).
     """
+    if not loop.autopilot.limits_command:
+        return _ras_mav_headroom(air, loop, u_max_mps2, k_sigma)
     ss, l1, _ = _analysed(loop, air.gust_tau_s)
     wind, gust = air.wind_mps2, k_sigma * air.gust_mps2
-    i_a = ss.inputs.index("a_ref_mps2")
-    o_u = ss.outputs.index("u_fb_mps2")
-    peak, l1_ar = _wind_peak(loop, "u_fb_mps2"), float(l1[o_u, i_a])
+    peak, l1_ar = _wind_peak(loop, "u_fb_mps2"), plan_l1(loop, "u_fb_mps2")
     sigma_u = math.hypot(_gust_std(ss, "u_fb_mps2", air),
                          _noise_std(ss, "u_fb_mps2", air, loop.noise_rate_hz))
     u_plan = (u_max_mps2 - peak * wind - k_sigma * sigma_u) / (1.0 + l1_ar)
+    return Headroom(u_max_mps2, u_plan, wind, gust, u_max_mps2 - u_plan - wind - gust, k_sigma)
+
+
+def _ras_mav_headroom(air: Air, loop: Loop, u_max_mps2: float, k_sigma: float) -> Headroom:
+    """u_plan with ff u_plan + peak(d -> u_cmd_fb) |wind| + k std(u_cmd_fb) + L1(a_ref ->
+    u_cmd_fb) u_plan <= u_max: u_cmd_fb is ras-mav's own feedback command (the ground's
+    acceleration correction plus K_p K_v fb), ff = 1 + vel_d for a shaped feed-forward
+    (else 1). The Headroom's wind and gust fields are then u_cmd_fb's share of them (the
+    autopilot's own answer to the air is not ras-mav's command)."""
+    ss, _, _ = _analysed(loop, air.gust_tau_s)
+    ff = 1.0 + loop.autopilot.vel_d if loop.shaped else 1.0
+    out = "u_cmd_fb_mps2"
+    wind = _wind_peak(loop, out) * air.wind_mps2
+    gust = k_sigma * _gust_std(ss, out, air)
+    noise = k_sigma * _noise_std(ss, out, air, loop.noise_rate_hz)
+    u_plan = (u_max_mps2 - wind - gust - noise) / (ff + plan_l1(loop, out))
     return Headroom(u_max_mps2, u_plan, wind, gust, u_max_mps2 - u_plan - wind - gust, k_sigma)
 
 
@@ -192,7 +230,7 @@ def tube_for(air: Air, loop: Loop, u_plan_mps2: float, k_sigma: float = K_SIGMA)
     o_e = ss.outputs.index("e_m")
     l1 = [float(v) for v in l1_all[o_e]]
     wind = _wind_peak(loop, "e_m") * air.wind_mps2
-    plan = l1[i_a] * max(0.0, u_plan_mps2)
+    plan = plan_l1(loop, "e_m") * max(0.0, u_plan_mps2)
     gust_s = _gust_std(ss, "e_m", air)
     noise_s = _noise_std(ss, "e_m", air, loop.noise_rate_hz)
     stat = wind + plan + k_sigma * math.hypot(gust_s, noise_s)
