@@ -1,7 +1,8 @@
 """Issue 13 in flight, judged by the SITL's truth: short seeded flights of the default (robust)
 flight in light and moderate air hold the spec; in strong air the vehicle stays out of every
 box (it holds or aborts with a one-line reason); a gust pulse makes the flight replan, and
-the replan is logged on /plan/replan. Wall-clock SITL at speed 5."""
+the replan is logged on /plan/replan. Lockstep flights on the default (PX4-like) SITL:
+deterministic and not sensitive to the machine's load."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from ras_mav.record.reader import open_flight
 from ras_mav.robust import AIR_LEVELS
 from tests.conftest import MISSIONS
 
-SPEED = 5.0  # the SITL's wall-clock speed: at 10 a loaded 2-core machine starves its failsafe
+SPEED = 10.0  # unused in lockstep
 
 
 def _mission(tmp_path: Path):
@@ -42,9 +43,8 @@ def _fly(tmp_path: Path, air: AirSample, start=(0.5, 2.5), sitl_args: tuple[str,
     m = dataclasses.replace(m, problem=m.problem.with_start([start[0], 0.0, start[1], 0.0]))
     plan = solve_mission(m).plan
     assert plan is not None
-    req = FlightRequest(m, plan, air, (), SPEED, False, tmp_path / "f.mcap",
-                        tmp_path / "truth.csv", tmp_path / "pids",
-                        ("--vehicle", "ideal", *sitl_args))  # the loop [flight] autopilot models
+    req = FlightRequest(m, plan, air, (), SPEED, True, tmp_path / "f.mcap",
+                        tmp_path / "truth.csv", tmp_path / "pids", sitl_args)
     out = fly(req)
     return m, out, judge_truth(req.truth_csv, m), req.log
 

@@ -23,24 +23,31 @@ class TruthSummary:
     min_clearance_m: float  # smallest distance of the true position to any unsafe box
     reached: bool  # some true state in Xt: position in the target box, |v| <= v_tol per axis
     stayed: bool  # reached, and every later true position in the target box
-    settle_depth_m: float  # last true position's depth inside the target box (< 0: outside)
+    settle_depth_m: float  # depth inside the target box (< 0: outside) of the last true
+    #                        position in the air (above AIRBORNE_D_M; the last row if none):
+    #                        where the vehicle settled, not where it slid on the ground
+
+
+AIRBORNE_D_M = -0.05  # a true down position above this (0 is the ground) is in the air
 
 
 def read_truth(path: Path) -> np.ndarray:
-    """(T, 6) [t_s, n, e, vn, ve, armed] from a truth CSV; a cut last line is skipped."""
+    """(T, 7) [t_s, n, e, vn, ve, armed, d] from a truth CSV (d NaN where the file has no
+    down column); a cut last line is skipped."""
     out = []
     with path.open(newline="") as fh:
         for rec in csv.DictReader(fh):
             try:
                 out.append([float(rec["t_s"]), float(rec["n"]), float(rec["e"]),
-                            float(rec["vn"]), float(rec["ve"]), float(rec["armed"])])
+                            float(rec["vn"]), float(rec["ve"]), float(rec["armed"]),
+                            float(rec.get("d") or "nan")])
             except (KeyError, TypeError, ValueError):
                 continue
-    return np.array(out, float).reshape(-1, 6)
+    return np.array(out, float).reshape(-1, 7)
 
 
 def judge_truth(path: Path, mission: Mission) -> TruthSummary:
-    truth = read_truth(path) if path.exists() else np.zeros((0, 6))
+    truth = read_truth(path) if path.exists() else np.zeros((0, 7))
     if len(truth) == 0:
         return TruthSummary(0, math.nan, False, False, math.nan)
     frame, problem = mission.frame, mission.problem
@@ -54,7 +61,8 @@ def judge_truth(path: Path, mission: Mission) -> TruthSummary:
     in_xt = in_box & (np.abs(vxy[:, 0]) <= v_tol) & (np.abs(vxy[:, 1]) <= v_tol)
     reached = bool(in_xt.any())
     stayed = reached and bool(in_box[int(np.argmax(in_xt)):].all())
-    x, y = xy[-1]
+    up = np.nonzero(truth[:, 6] < AIRBORNE_D_M)[0]
+    x, y = xy[up[-1] if len(up) else -1]
     depth = min(x - tb.x_lo, tb.x_hi - x, y - tb.y_lo, tb.y_hi - y)
     return TruthSummary(len(truth), clear * m, reached, stayed, float(depth) * m)
 

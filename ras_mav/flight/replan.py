@@ -118,7 +118,8 @@ def decide(cfg: ReplanConfig, t_s: float, drift_m: float, clearance_m: float,
     return Decision("replan", why)
 
 
-SAFE_CLEARANCE_M = 0.4  # an abort first holds at a stream point at least this clear of boxes
+SAFE_CLEARANCE_M = 0.45  # an abort first holds at a stream point at least this clear of
+#                          boxes (the paper's corridors are 1 m wide: 0.5 at their middle)
 
 
 def safe_point(mission: Mission, stream: SetpointStream, pos_ned_m: np.ndarray) -> np.ndarray:

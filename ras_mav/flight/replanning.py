@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ras_mav.flight.ending import descend_over
 from ras_mav.flight.replan import (
     NoPlan,
     ReplanConfig,
@@ -83,8 +84,9 @@ class ReplanningStream:
 
     def _retreat(self, stream: SetpointStream, st: VehicleState) -> None:
         """Before the executive's hold: hold (offboard) at the nearest stream point clear of
-        the boxes for RETREAT_S, so that the hold and landing happen away from them (the
-        autopilot's own hold would stop where the vehicle is, maybe at a box's edge)."""
+        the boxes for RETREAT_S and descend there, so that the hold and landing happen away
+        from them (the autopilot's own hold would stop where the vehicle is, maybe at a
+        box's edge)."""
         v = self.v
         if v.tel.clock.now() - st.t_s > STALE_S:
             return  # blind: nothing to steer by
@@ -95,6 +97,9 @@ class ReplanningStream:
         v.off.set_hold(point, "abort")
         end = v.tel.clock.now() + RETREAT_S
         v.watch(lambda: v.tel.clock.now() >= end, RETREAT_S + 2.0, "abort hold", strict=False)
+        if self.m.flight.land:  # the autopilot's land from low over the point, not from its
+            #                     altitude (LAND drifts with the gusts: measured into a box)
+            descend_over(v, self.topics, point, lambda phase: self.topics.phase(phase, ""))
 
     def _t_now(self) -> float:
         st = self.v.tel.state
