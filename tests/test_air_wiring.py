@@ -59,8 +59,13 @@ def test_default_air_is_moderate_and_sets_margin_and_headroom():
     m = _mission()
     assert m.flight.air.level == "moderate" and m.flight.robust
     b = budget_for(m)
-    assert b.feasible and 0.19 < b.headroom < 0.21  # docs/robust-flight.md §6: 20 %
-    assert abs(b.margin_field - 0.144) < 0.002
+    # the PX4 cascade with the shaped feed-forward and the acceleration correction
+    # (docs/robust-flight.md §9): 30 % of u_max, a 0.175 m tube
+    assert b.feasible and 0.29 < b.headroom < 0.31
+    assert abs(b.margin_field - 0.175) < 0.002
+    assert "feed-forward shaped" in b.lines()[0] and "acceleration PD 2/2" in b.lines()[0]
+    ideal = budget_for(_mission(flight={"autopilot": "ideal"}))
+    assert ideal.head is not None and ideal.head.feasible and ideal.margin_field > 0.0
     off = budget_for(_mission(flight={"robust": False}))
     assert off.headroom == 0.8 and off.margin_field == 0.0 and "off" in off.lines()[0]
     strong = budget_for(_mission(flight={"air": {"level": "strong"}}))
@@ -90,7 +95,7 @@ def test_plan_prints_what_it_used(tmp_path):
     r = run_cli("plan", str(MISSIONS / "paper.toml"), "--planner", "route-lp", "--no-figures",
                 "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
-    assert "margin: 0.144 field units" in r.stdout and "headroom: plan with u <= 0.20" in r.stdout
+    assert "margin: 0.175 field units" in r.stdout and "headroom: plan with u <= 0.30" in r.stdout
     assert "settle: at rest 0.25" in r.stdout and "over the plan to the target's edge" in r.stdout
 
 

@@ -102,7 +102,9 @@ class Loop:
     def describe(self) -> str:
         g = self.ground
         ff = f", feed-forward shaped (lead {self.lead_s:.2f} s)" if self.shaped else ""
-        return (f"{self.autopilot.name} loop, ground PI {g.kp:g}/{g.ki_per_s:g}, "
+        acc = (f" + acceleration PD {g.acc_p_per_s2:g}/{g.acc_d_per_s:g}"
+               if g.acc_p_per_s2 or g.acc_d_per_s else "")
+        return (f"{self.autopilot.name} loop, ground PI {g.kp:g}/{g.ki_per_s:g}{acc}, "
                 f"lag {self.lag_s:g} s{ff}")
 
 
