@@ -92,8 +92,9 @@ def inside_box(problem: Problem, x: np.ndarray) -> int | None:
 def plan_transit(mission: Mission, x_from: np.ndarray, x_start: np.ndarray
                  ) -> Transit | str:
     """The verified transit from field state x_from (4,) to x_start (4,), or why none."""
-    prob, dyn = mission.problem, mission.problem.dynamics
     x_from = np.asarray(x_from, float).copy()
+    mission = _field_with(mission, x_from)
+    prob, dyn = mission.problem, mission.problem.dynamics
     x_from[[1, 3]] = np.clip(x_from[[1, 3]], -dyn.v_max, dyn.v_max)
     i = inside_box(prob, x_from)
     if i is not None:
@@ -122,6 +123,24 @@ def plan_transit(mission: Mission, x_from: np.ndarray, x_start: np.ndarray
     plan = Plan(dyn.tau_s, x_from, inputs, states, len(inputs), planner,
                 mission=mission.name, stats={"lead_steps": n})
     return Transit(plan, n, planner, verdict)
+
+
+FIELD_PAD = 0.05  # field units the transit's field extends beyond a vehicle outside it
+
+
+def _field_with(mission: Mission, x_from: np.ndarray) -> Mission:
+    """The mission with its field grown (by FIELD_PAD) to hold a vehicle that is outside it
+    (the takeoff in wind drifts it: measured 0.1-0.3 m beyond the paper's field edge in
+    moderate and strong air, 0.2-0.5 m from its starts): the field bounds the mission,
+    which begins at the plan's start, not the way there; the boxes stay as they are."""
+    f = mission.problem.field
+    x, y = float(x_from[0]), float(x_from[2])
+    if f.contains(x, y):
+        return mission
+    grown = Box(min(f.x_lo, x - FIELD_PAD), max(f.x_hi, x + FIELD_PAD),
+                min(f.y_lo, y - FIELD_PAD), max(f.y_hi, y + FIELD_PAD))
+    return dataclasses.replace(mission, problem=dataclasses.replace(mission.problem,
+                                                                    field=grown))
 
 
 def _to_dock(mission: Mission, x_from: np.ndarray, dock: np.ndarray) -> tuple[Plan | str, str]:

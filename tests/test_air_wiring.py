@@ -173,3 +173,36 @@ def test_flown_verdict_position_tolerance_follows_the_declared_noise():
     assert not v.ok and not v.checks["reach"].ok and v.extra["pos_tol"] == pytest.approx(0.06)
     deep = _track_ending_at(m, (4.5, 4.5))
     assert flown_verdict(m, *deep, window).verdict.ok
+
+
+def test_replan_margin_grows_with_the_drift_seen():
+    """Air stronger than declared: a replan keeps 1.5 times the largest drift seen as its
+    margin (at most 0.45 m), never less than the budget's."""
+    from ras_mav.flight.replan import replan_margin
+
+    b = budget_for(_mission())
+    assert replan_margin(b, 0.0, 1.0) == b.margin_field
+    assert replan_margin(b, 0.2, 1.0) == pytest.approx(0.3)
+    assert replan_margin(b, 1.0, 1.0) == pytest.approx(0.45)
+    assert replan_margin(b, 0.2, 2.0) == pytest.approx(max(b.margin_field, 0.15))
+
+
+def test_truth_is_judged_to_the_touchdown(tmp_path):
+    """The truth's reach and stay end at the touchdown: the SITL's armed vehicle then slides
+    on the ground (PX4's integrator holds the wind that the ground took away)."""
+    from ras_mav.campaign.truth import judge_truth
+
+    m = load_mission(MISSIONS / "paper-framed.toml")
+    rows = ["t_s,n,e,d,vn,ve,vd,armed,mode"]
+    for k in range(100):  # hover at (4.25, 4.25), descend, touch down, slide out south
+        t = 0.02 * k
+        d = -2.0 if k < 50 else min(0.0, -2.0 + 0.1 * (k - 50))
+        n = 4.25 if k < 80 else 4.25 - 0.02 * (k - 79)
+        rows.append(f"{t:.2f},{n:.3f},4.25,{d:.3f},0,0,0,1,OFFBOARD")
+    (tmp_path / "t.csv").write_text("\n".join(rows) + "\n")
+    s = judge_truth(tmp_path / "t.csv", m)
+    assert s.reached and s.stayed and s.settle_depth_m == pytest.approx(0.25)
+    early = [r if i < 60 or i > 70 else r.replace(",4.25,", ",3.9,", 1)
+             for i, r in enumerate(rows)]  # out of the target in the air: not stayed
+    (tmp_path / "e.csv").write_text("\n".join(early) + "\n")
+    assert not judge_truth(tmp_path / "e.csv", m).stayed

@@ -105,3 +105,14 @@ def test_flown_avoid_covers_the_airborne_time_before_the_plan(framed):
     assert on.samples[c.first_step][[0, 2]] == pytest.approx([1.5, 1.5])
     assert judged.verdict.min_clearance == 0.0
     assert FlownWindow.from_extra(judged.verdict.extra) == FlownWindow(0.0, 3.0, 0.1, -4.0, 3.0)
+
+
+def test_transit_from_a_hover_outside_the_field(framed):
+    """In wind the takeoff drifts: a vehicle hovering 0.12 west of the paper's field edge
+    (measured in moderate air from the (0.2, 2.5) start) still gets its verified transit,
+    in the field grown to hold it; the mission part is judged in the real field."""
+    start = np.array([0.2, 0.0, 2.5, 0.0])
+    t = plan_transit(framed, np.array([-0.12, -0.05, 2.67, 0.12]), start)
+    assert not isinstance(t, str), t
+    assert t.verdict.ok and np.allclose(t.plan.states[-1], start, atol=1e-6)
+    assert t.plan.states[:, 0].min() < 0.0  # it did fly from outside

@@ -22,13 +22,16 @@ class TruthSummary:
     rows: int
     min_clearance_m: float  # smallest distance of the true position to any unsafe box
     reached: bool  # some true state in Xt: position in the target box, |v| <= v_tol per axis
-    stayed: bool  # reached, and every later true position in the target box
+    stayed: bool  # reached, and every later true position in the target box up to the
+    #               touchdown (the first row on the ground after the last one in the air)
     settle_depth_m: float  # depth inside the target box (< 0: outside) of the last true
-    #                        position in the air (above AIRBORNE_D_M; the last row if none):
-    #                        where the vehicle settled, not where it slid on the ground
+    #                        position in the air (above AIRBORNE_D_M; the last row if none)
 
 
 AIRBORNE_D_M = -0.05  # a true down position above this (0 is the ground) is in the air
+# Rows after the touchdown are not judged for reach and stay: the SITL's armed vehicle on
+# the ground keeps PX4's wind-holding velocity integral without the wind (sim/ applies the
+# air only in the air) and slides, which no real landing gear does.
 
 
 def read_truth(path: Path) -> np.ndarray:
@@ -59,9 +62,10 @@ def judge_truth(path: Path, mission: Mission) -> TruthSummary:
     in_box = ((xy[:, 0] >= tb.x_lo) & (xy[:, 0] <= tb.x_hi)
               & (xy[:, 1] >= tb.y_lo) & (xy[:, 1] <= tb.y_hi))
     in_xt = in_box & (np.abs(vxy[:, 0]) <= v_tol) & (np.abs(vxy[:, 1]) <= v_tol)
-    reached = bool(in_xt.any())
-    stayed = reached and bool(in_box[int(np.argmax(in_xt)):].all())
     up = np.nonzero(truth[:, 6] < AIRBORNE_D_M)[0]
+    end = min(int(up[-1]) + 2, len(truth)) if len(up) else len(truth)  # through touchdown
+    reached = bool(in_xt[:end].any())
+    stayed = reached and bool(in_box[int(np.argmax(in_xt[:end])):end].all())
     x, y = xy[up[-1] if len(up) else -1]
     depth = min(x - tb.x_lo, tb.x_hi - x, y - tb.y_lo, tb.y_hi - y)
     return TruthSummary(len(truth), clear * m, reached, stayed, float(depth) * m)

@@ -11,8 +11,9 @@ out (no I/O; `flight/replanning.py` runs it in the stream phase).
   `abort_drift_m`, means the vehicle cannot follow any plan in this air: abort.
 - **What** (`splice`): route-lp (a few ms) from the measured state, predicted to the splice
   instant, with the acceleration bound the headroom leaves (so the compiler need not
-  stretch time, which would change the start velocity), the same margin (less where the
-  vehicle already is closer to a box) and the same settle point. The new plan is joined to
+  stretch time, which would change the start velocity), the same margin or 1.5 times the
+  largest drift seen when that is more (at most 0.45 m; less where the vehicle already is
+  closer to a box) and the same settle point. The new plan is joined to
   the old stream at a setpoint instant on the old time base, and a cubic Hermite offset that
   starts at (old reference - new plan) in position and velocity and fades to zero over
   `blend_s` is added to its first part: the position and velocity setpoints stay continuous,
@@ -179,14 +180,27 @@ def blend_time_s(d0: np.ndarray, dv0: np.ndarray, accel_mps2: float) -> float:
     return min(BLEND_MAX_S, max(BLEND_MIN_S, t))
 
 
+MARGIN_GROWTH = 1.5  # a replan keeps this many times the largest drift seen as margin
+
+
+def replan_margin(budget: Budget, drift_seen_m: float, m_per_unit: float) -> float:
+    """The clearance margin (field units) a replan keeps: the budget's, or MARGIN_GROWTH
+    times the largest path error seen in this flight when that is more (air stronger than
+    declared: measured, strong air against the moderate budget drifts 0.2-0.3 m where the
+    tube is 0.175 m), at most SAFE_CLEARANCE_M."""
+    grown = min(MARGIN_GROWTH * drift_seen_m, SAFE_CLEARANCE_M) / m_per_unit
+    return max(budget.margin_field, grown)
+
+
 def replan_problem(mission: Mission, budget: Budget, x0: np.ndarray,
-                   clearance_field: float) -> Problem:
+                   clearance_field: float, drift_seen_m: float = 0.0) -> Problem:
     """The mission's problem from x0, planned within the headroom's acceleration, with the
-    budget's margin (shrunk below the clearance the vehicle has now) and the settle box."""
+    replan margin (shrunk below the clearance the vehicle has now) and the settle box."""
     p = mission.problem
     dyn = DoubleIntegrator(p.dynamics.tau_s, 0.999 * budget.headroom * p.dynamics.u_max,
                            p.dynamics.v_max)
-    margin = min(budget.margin_field, 0.9 * clearance_field)
+    margin = min(replan_margin(budget, drift_seen_m, mission.frame.m_per_unit),
+                 0.9 * clearance_field)
     problem = replace(p, dynamics=dyn).with_start(x0).with_margin(max(0.0, margin))
     return settle_problem(problem, mission.settle_margin)
 
@@ -208,7 +222,8 @@ class NoPlan:
 
 def splice(mission: Mission, budget: Budget, limits: VehicleLimits, stream: SetpointStream,
            t_state_s: float, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray,
-           t_earliest_s: float, blend_accel_mps2: float = 0.05) -> Splice | NoPlan:
+           t_earliest_s: float, blend_accel_mps2: float = 0.05,
+           drift_seen_m: float = 0.0) -> Splice | NoPlan:
     """A new stream from the state measured at stream time t_state_s, starting at the first
     setpoint at or after t_earliest_s; or why there is none. The state is carried to the
     splice instant with the error it has to the stream (the vehicle keeps following it
@@ -225,7 +240,7 @@ def splice(mission: Mission, budget: Budget, limits: VehicleLimits, stream: Setp
                 -0.999 * p.dynamics.v_max, 0.999 * p.dynamics.v_max)
     x0 = np.array([xy[0], v[0], xy[1], v[1]])
     clear = clearance_m(mission, pos) / frame.m_per_unit
-    problem = replan_problem(mission, budget, x0, clear)
+    problem = replan_problem(mission, budget, x0, clear, drift_seen_m)
     spec = registry.get(PLANNER)
     t0 = time.perf_counter()
     for share in AUTHORITY_LADDER:

@@ -40,6 +40,7 @@ class ReplanningStream:
         self._last_state_t: float | None = None
         self._due: tuple[str, str, VehicleState] | None = None
         self.flown: SetpointStream | None = None  # the stream with every splice so far
+        self.drift_seen_m = 0.0  # the largest path error of the stream so far
 
     def fly(self, stream: SetpointStream, started: bool = False) -> SetpointStream:
         """Stream from the vehicle's t0_s (set by follow; `started`: already streaming)
@@ -63,7 +64,8 @@ class ReplanningStream:
             clock = v.tel.clock
             earliest = clock.now() - v.t0_s + self.cfg.lead_at(clock.rate)
             result = splice(self.m, self.budget, self.limits, stream, t_s, st.pos_ned_m,
-                            st.vel_ned_mps, earliest, self.cfg.blend_accel_mps2)
+                            st.vel_ned_mps, earliest, self.cfg.blend_accel_mps2,
+                            self.drift_seen_m)
             self.history_s.append(t_s)
             if isinstance(result, Splice) and clock.now() - v.t0_s >= result.splice_t_s:
                 result = NoPlan("planned too late for its splice instant", True)
@@ -126,6 +128,7 @@ class ReplanningStream:
         if t_s < 0.0:
             return False
         drift = float(np.linalg.norm(v.follower.path_error(t_s, st.pos_ned_m)))
+        self.drift_seen_m = max(self.drift_seen_m, drift)
         d = decide(self.cfg, t_s, drift, clearance_m(self.m, st.pos_ned_m), self.history_s)
         if d.action == "go":
             return False
