@@ -12,7 +12,7 @@ import numpy as np
 import pyarrow.parquet as pq
 from conftest import MISSIONS, run_cli
 
-from ras_mav.campaign.truth import read_truth
+from ras_mav.campaign.truth import AIRBORNE_D_M, read_truth
 from ras_mav.mission import load_mission
 from ras_mav.record.reader import open_flight
 
@@ -65,7 +65,7 @@ list = [[0.5, 0.0, 0.5, 0.0], [2.5, 0.0, 2.5, 0.0]]
         clear = min(float(np.min(b.distances(xy))) for b in mission.problem.unsafe)
         assert math.isclose(row["truth_min_clearance_m"], clear, abs_tol=1e-9)
         tb = mission.problem.target.box
-        x, y = xy[-1]
+        x, y = xy[np.nonzero(truth[:, 6] < AIRBORNE_D_M)[0][-1]]  # the last one in the air
         assert math.isclose(row["settle_depth_m"],
                             min(x - tb.x_lo, tb.x_hi - x, y - tb.y_lo, tb.y_hi - y), abs_tol=1e-9)
         assert row["passed"] == bool(row["flown_ok"] and clear > 0 and row["truth_reached"]

@@ -131,6 +131,12 @@ def test_velocity_start_gets_a_lead_in_checked_on_the_truth(tmp_path):
     assert clear.inside == 0 and clear.min_clearance > 0.05
 
 
+# PX4's defaults for what preflight reads of the position loop and the tilt limit (robust
+# flight builds its model from them); every other parameter answers 1.0
+PX4_PARAMS = {"MPC_XY_P": 0.95, "MPC_XY_VEL_P_ACC": 1.8, "MPC_XY_VEL_I_ACC": 0.4,
+              "MPC_XY_VEL_D_ACC": 0.2, "MC_ROLL_P": 6.5, "MPC_TILTMAX_AIR": 45.0}
+
+
 class RefusingVehicle:
     """A pymavlink vehicle on UDP: heartbeats (PX4, in LAND), positions at rest in the
     target, limits, mode switches accepted, and every arm refused (TEMPORARILY_REJECTED
@@ -170,8 +176,8 @@ class RefusingVehicle:
         mav, kind = self.conn.mav, msg.get_type()
         if kind == "PARAM_REQUEST_READ":
             name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
-            mav.param_value_send(name.encode(), 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32,
-                                 2, 0)
+            mav.param_value_send(name.encode(), PX4_PARAMS.get(name, 1.0),
+                                 mavutil.mavlink.MAV_PARAM_TYPE_REAL32, 2, 0)
         elif kind == "COMMAND_LONG":
             result = mavutil.mavlink.MAV_RESULT_ACCEPTED
             if msg.command == mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 1:

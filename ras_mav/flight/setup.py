@@ -12,9 +12,9 @@ from ras_mav.link import _protocol as protocol
 from ras_mav.link.params import Params
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
-from ras_mav.planning.robust import PX4_CASCADE
+from ras_mav.planning.robust import PX4_CASCADE, ground_correction
 from ras_mav.record import schemas
-from ras_mav.robust import AutopilotGains
+from ras_mav.robust import AutopilotGains, closed_loop, loop_for
 from ras_mav.setpoints import VehicleLimits
 
 DEFAULT_LIMITS = VehicleLimits(1.0, 1.0)  # when the vehicle does not report its own
@@ -63,11 +63,14 @@ def autopilot_gains(link: Link, v: Vehicle, m: Mission,
     ident = v.tel.identity
     if not m.flight.robust or ident is None or ident.autopilot != protocol.MAV_AUTOPILOT_PX4:
         return None
-    params = Params(link, ident.sysid, ident.compid)
+    params = Params(link, ident.sysid, ident.compid, timeout_s=0.5, tries=1)
     d = PX4_CASCADE
+    answered = [True]
 
     def read(name: str, default: float) -> float:
-        got = params.read(name)
+        """The parameter, or the default (and no more asking) when the vehicle is silent."""
+        got = params.read(name) if answered[0] else None
+        answered[0] = got is not None
         return float(got.value) if got is not None and got.value > 0.0 else default
 
     gains = replace(d, pos_p_per_s=read("MPC_XY_P", d.pos_p_per_s),
@@ -75,7 +78,12 @@ def autopilot_gains(link: Link, v: Vehicle, m: Mission,
                     vel_i_per_s2=read("MPC_XY_VEL_I_ACC", d.vel_i_per_s2),
                     vel_d=read("MPC_XY_VEL_D_ACC", d.vel_d),
                     att_tau_s=1.0 / read("MC_ROLL_P", 1.0 / d.att_tau_s))
-    topics.say(f"autopilot loop: MPC_XY_P {gains.pos_p_per_s:g}, MPC_XY_VEL_P/I/D_ACC "
-               f"{gains.vel_p_per_s:g}/{gains.vel_i_per_s2:g}/{gains.vel_d:g}, attitude tau "
-               f"{gains.att_tau_s:.3f} s")
+    line = (f"autopilot loop: MPC_XY_P {gains.pos_p_per_s:g}, MPC_XY_VEL_P/I/D_ACC "
+            f"{gains.vel_p_per_s:g}/{gains.vel_i_per_s2:g}/{gains.vel_d:g}, attitude tau "
+            f"{gains.att_tau_s:.3f} s")
+    if not closed_loop(loop_for(m.flight.air, gains, ground_correction(), shaped=True)).stable:
+        topics.say(f"{line}: unstable in ras-mav's model of the loop; planning with PX4's "
+                   "defaults instead", schemas.WARNING)
+        return d
+    topics.say(line)
     return gains

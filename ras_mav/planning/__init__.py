@@ -12,8 +12,20 @@ from ras_mav.planning.base import PlannerParams, PlanResult, PlanStatus, StopCon
 
 if TYPE_CHECKING:
     from ras_mav.mission import Mission
+    from ras_mav.model import Problem
 
 __all__ = ["PlanResult", "PlanStatus", "StopCondition", "registry", "solve_mission"]
+
+
+def start_margin(problem: Problem, margin: float) -> float:
+    """The robust margin for a plan from problem.x0: `margin`, or 0.9 of the start's own
+    clearance where the start is nearer a box than that (a plan cannot keep more clearance
+    than it starts with; the in-flight replanner shrinks it the same way), never below the
+    mission's own `[avoid] margin`."""
+    x0 = problem.x0
+    clear = min((float(b.distances(np.array([[x0[0], x0[2]]]))[0]) for b in problem.unsafe),
+                default=np.inf)
+    return max(problem.margin, min(margin, 0.9 * clear)) if clear > 0 else margin
 
 
 def solve_mission(mission: Mission, planner: str | None = None,
@@ -39,7 +51,7 @@ def solve_mission(mission: Mission, planner: str | None = None,
         from ras_mav.planning.robust import budget_for
         from ras_mav.planning.settle import settle_problem
 
-        problem = problem.with_margin(budget_for(mission).margin_field)
+        problem = problem.with_margin(start_margin(problem, budget_for(mission).margin_field))
         if settle:
             problem = settle_problem(problem, mission.settle_margin)
     stop = StopCondition(max_iterations=params.iteration_limit,

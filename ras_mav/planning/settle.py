@@ -22,8 +22,10 @@ from ras_mav.robust import settle_margin_default
 def settle_problem(problem: Problem, settle_margin: float) -> Problem:
     """The problem with its target shrunk by settle_margin (field units) on every side; a
     target too small for that margin (e.g. the transit's dock) settles at its own default
-    (half its smaller half-width)."""
+    (half its smaller half-width); a start already in the target set is left as it is."""
     t = problem.target
+    if t.contains(problem.x0):  # already in the target set: moving on to the settle point
+        return problem  # faster than v_tol would leave it (the verifier's stay)
     b = t.box
     if settle_margin >= 0.5 * min(b.x_hi - b.x_lo, b.y_hi - b.y_lo):
         settle_margin = settle_margin_default(t)
@@ -41,9 +43,15 @@ def first_in_target(target: Target, states: np.ndarray) -> int | None:
 
 
 def retag_reach(plan: Plan, problem: Problem) -> Plan:
-    """`plan` with reach_index the first sample in the real target (never later than the
-    settle box's reach, since the settle box lies inside the target)."""
-    k = first_in_target(problem.target, plan.states)
+    """`plan` with reach_index the first sample in the real target from which the plan stays
+    in it (never later than the settle box's reach, since the settle box lies inside the
+    target; a start inside the target that moves on to the settle point faster than v_tol
+    leaves the target set, so its reach is where it stays)."""
+    k = None  # the first index of the plan's last run of samples in the target
+    for i in range(len(plan.states) - 1, -1, -1):
+        if not problem.target.contains(plan.states[i]):
+            break
+        k = i
     if k is not None and k < plan.reach_index:
         plan.reach_index = k
     return plan
