@@ -22,7 +22,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 FRAME_MS = 20  # vehicle ms per grant: the 50 Hz setpoint period, 5 physics ticks at 250 Hz
 _SETTLE_POLL_S = 0.05  # how often the driver looks for participants that ended
@@ -42,7 +42,7 @@ class _Waiter:
     event: threading.Event | None = None
     thread: threading.Thread | None = None  # a join
     any_frame: bool = False  # a condition wait: re-check at the next frame
-    go: threading.Event = field(default_factory=threading.Event)
+    go: threading.Event | None = None  # set: its turn (given when it joins the waiters)
 
     def ready(self, now_ns: int, ended: set[threading.Thread]) -> bool:
         if self.deadline_ns <= now_ns:
@@ -64,6 +64,15 @@ class _Participants:
         self.running: set[threading.Thread] = {first}
         self.waiting: dict[threading.Thread, _Waiter] = {}
         self.ended: set[threading.Thread] = set()
+        self._go: dict[threading.Thread, threading.Event] = {}
+
+    def go_event(self, thread: threading.Thread) -> threading.Event:
+        """The thread's turn event, cleared (one per thread, not one per wait)."""
+        go = self._go.get(thread)
+        if go is None:
+            go = self._go[thread] = threading.Event()
+        go.clear()
+        return go
 
     def index(self, thread: threading.Thread) -> int:
         """The order the thread joined the clock in (joining it now if new)."""
@@ -84,6 +93,7 @@ class _Participants:
     def end(self, me: threading.Thread) -> None:
         self.running.discard(me)
         self.ended.add(me)
+        self._go.pop(me, None)
 
     def prune(self) -> None:
         """Forget running threads that ended without telling the clock."""
@@ -103,11 +113,13 @@ class _Participants:
         _, thread, w = best
         del self.waiting[thread]
         self.running.add(thread)
+        assert w.go is not None
         w.go.set()
         return True
 
     def release_all(self) -> None:
         for w in self.waiting.values():
+            assert w.go is not None
             w.go.set()
         self.waiting.clear()
 
@@ -141,6 +153,7 @@ class _LockStatus:
 def _member(cv: threading.Condition, members: _Participants, target: Callable[[], None],
             w: _Waiter) -> None:
     """A participant thread's body: wait for the first turn, run, then tell the clock."""
+    assert w.go is not None
     w.go.wait()
     me = threading.current_thread()
     try:
@@ -164,6 +177,7 @@ class LockstepClock(_LockStatus):
         self._unix0_s = time.time()
         self._members = _Participants(threading.current_thread())
         self.closed = False
+        self._settling = False  # the driver is in settle() (turns may pass thread to thread)
         self.frames = 0
         self.resends = 0  # grants sent again (no marker within the resend time)
         self.wall_ground_s = 0.0  # wall time the ground's threads took (settling)
@@ -229,8 +243,9 @@ class LockstepClock(_LockStatus):
                                   args=(self._cv, self._members, target, w), name=name, daemon=True)
         with self._cv:
             w.index = self._members.index(thread)
+            go = w.go = self._members.go_event(thread)
             if self.closed:
-                w.go.set()
+                go.set()
             else:
                 self._members.waiting[thread] = w
         thread.start()
@@ -242,8 +257,13 @@ class LockstepClock(_LockStatus):
         with self._cv:
             if self.closed:
                 return
+            w.go = self._members.go_event(me)
             self._members.block(me, w, self._t_ns)
-            self._cv.notify_all()
+            # while the driver settles a frame: the next turn, as the driver would give it
+            # (one thread switch instead of two); the driver wakes when no wait is over
+            members = self._members
+            if not (self._settling and not members.running and members.next_turn(self._t_ns)):
+                self._cv.notify_all()
         try:
             w.go.wait()
         except BaseException:  # Ctrl-C in the main thread: it runs again, outside the clock
@@ -268,16 +288,20 @@ class LockstepClock(_LockStatus):
         """Hand the turn to every participant whose wait is over, one at a time, until all
         of them wait on the clock for a later frame; False if stopped first."""
         with self._cv:
-            while True:
-                while self._members.running:
+            self._settling = True
+            try:
+                while True:
+                    while self._members.running:
+                        if stop.is_set() or self.closed:
+                            return False
+                        if not self._cv.wait(_SETTLE_POLL_S):
+                            self._members.prune()
                     if stop.is_set() or self.closed:
                         return False
-                    if not self._cv.wait(_SETTLE_POLL_S):
-                        self._members.prune()
-                if stop.is_set() or self.closed:
-                    return False
-                if not self._members.next_turn(self._t_ns):
-                    return True
+                    if not self._members.next_turn(self._t_ns):
+                        return True
+            finally:
+                self._settling = False
 
     def close(self) -> None:
         """End lockstep: every waiting participant returns, later waits use the wall."""

@@ -21,6 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ras_mav.errors import LinkError
+from ras_mav.forked import ForkedChild, can_fork
+
+SIM_COMMAND = ("-m", "sim")
 
 
 def free_udp_port() -> int:
@@ -105,24 +108,40 @@ class SitlProcess:
 
     def __init__(self, options: SitlOptions, target_port: int, truth_csv: Path | None = None,
                  extra_args: tuple[str, ...] = (), ready_timeout_s: float = 15.0,
-                 command: tuple[str, ...] = ("-m", "sim")) -> None:
+                 command: tuple[str, ...] = SIM_COMMAND, fork: bool = False) -> None:
         self.options = options
         self.argv = [sys.executable, *command, "--listen", "0", "--target",
                      f"127.0.0.1:{target_port}", *options.argv(), *extra_args]
         if truth_csv is not None:
             self.argv += ["--truth-csv", str(truth_csv)]
         self.ready_timeout_s = ready_timeout_s
-        self.proc: subprocess.Popen[str] | None = None
+        self.fork = fork and command == SIM_COMMAND
+        self.forked = False  # started by fork (ras_mav/forked.py), not exec
+        self.proc: subprocess.Popen[str] | ForkedChild | None = None
+        self._reader: threading.Thread | None = None
         self.lines: list[tuple[float, str]] = []  # (monotonic s, line) as printed
         self.port: int | None = None  # the SITL's own UDP port, from its ready line
-        self._ready = threading.Event()
+        self._ready = threading.Event()  # the ready line came, or the output ended
+        self.ready_seen = False
 
     def start(self) -> SitlProcess:
-        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, start_new_session=True)
-        threading.Thread(target=self._read, daemon=True).start()
-        if not self._ready.wait(self.ready_timeout_s):
+        """Start it (forked from this process with `fork` when it may, else exec'd) and
+        wait for its ready line."""
+        if self.fork and can_fork():
+            from sim.cli import main as sim_main  # imported once per process
+
+            self.proc = ForkedChild(sim_main, self.argv[1 + len(SIM_COMMAND):])
+            self.forked = True
+        else:
+            self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE,
+                                         stderr=subprocess.PIPE, text=True,
+                                         start_new_session=True)
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        if not self._ready.wait(self.ready_timeout_s) or not self.ready_seen:
             err = ""
+            if self._reader is not None and not self._reader.is_alive():
+                self.proc.wait(1.0)  # it closed its output: it is ending
             if self.proc.poll() is not None and self.proc.stderr is not None:
                 err = (self.proc.stderr.read().strip().splitlines() or [""])[-1]
             self.stop()
@@ -137,7 +156,9 @@ class SitlProcess:
             if line.startswith("sitl: ready"):
                 m = re.search(r"listen=[^:\s]+:(\d+)", line)
                 self.port = int(m.group(1)) if m else None
+                self.ready_seen = True
                 self._ready.set()
+        self._ready.set()  # end of output: a child that never got ready ended
 
     def events(self) -> list[str]:
         """The event texts so far (`sitl: t=12.34s armed` -> "armed")."""
@@ -169,7 +190,8 @@ class SitlProcess:
                 except ProcessLookupError:
                     pass
                 proc.wait(5.0)
-        time.sleep(0.05)  # let the reader thread take the last lines
+        if self._reader is not None:  # it takes the last lines, then ends at EOF
+            self._reader.join(1.0)
         for pipe in (proc.stdout, proc.stderr):
             if pipe is not None:
                 try:

@@ -24,7 +24,8 @@ if TYPE_CHECKING:
     from .server import SitlServer
 
 LOCKSTEP_CMD = mav2.MAV_CMD_USER_1  # 31010
-KEEPALIVE_WALL_S = 0.2  # marker resend while no grant comes
+KEEPALIVE_WALL_S = 0.02  # marker resend while no grant comes (the ground's wait to start)
+IDLE_WALL_S = 0.2  # once granted: how often an idle loop looks at its periodic work
 MAX_GRANT_MS = 2**24  # param1 is a float32: whole milliseconds are exact up to here (4.6 h)
 
 
@@ -71,7 +72,8 @@ class LockstepLoop:
             if stop_wall is not None and time.monotonic() >= stop_wall:
                 return
             try:
-                ready, _, _ = select.select([srv._sock, self._wake_r], [], [], KEEPALIVE_WALL_S)
+                ready, _, _ = select.select([srv._sock, self._wake_r], [], [],
+                                            IDLE_WALL_S if self.granted else KEEPALIVE_WALL_S)
             except (OSError, ValueError):
                 return
             if srv._sock in ready:
@@ -87,18 +89,17 @@ class LockstepLoop:
         except OSError:
             pass
 
-    def grant(self, msg: mav2.MAVLink_command_long_message, addr: tuple[str, int]) -> None:
-        """A grant from `addr` (rx, the server's lock held): step, then the marker."""
+    def grant(self, until: float, sysid: int, compid: int, addr: tuple[str, int]) -> None:
+        """A grant to `until` ms from `addr` (rx, the server's lock held): step, then the
+        marker."""
         srv = self.srv
         self.granted = True
         self.grants += 1
         srv.count("lockstep_grants")
-        until = msg.param1
         if not until == until or until < 0 or until > MAX_GRANT_MS:  # nan or out of range
             srv.count("bad_grant")
             refused = srv._tx.command_ack_encode(
-                LOCKSTEP_CMD, mav2.MAV_RESULT_DENIED, 0, self.now_ms,
-                msg.get_srcSystem(), msg.get_srcComponent()
+                LOCKSTEP_CMD, mav2.MAV_RESULT_DENIED, 0, self.now_ms, sysid, compid
             )
             srv.send(refused, addr)
             return
@@ -106,7 +107,7 @@ class LockstepLoop:
         while srv.physics_steps < target_steps:
             srv._physics_step()
             srv._send_due()
-        self._marker(addr, msg.get_srcSystem(), msg.get_srcComponent())
+        self._marker(addr, sysid, compid)
 
     def _marker(self, addr: tuple[str, int] | None, sysid: int = 0, compid: int = 0) -> None:
         srv = self.srv

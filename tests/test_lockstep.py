@@ -94,6 +94,35 @@ def test_sitl_steps_only_when_granted():
         assert g.marker()[0] == 140 and srv.physics_steps == 35
 
 
+def test_sitl_grant_read_fast_is_checked_like_any_frame():
+    """A grant alone in its datagram skips the generic parser (sim/rx.py `_grant`), but a bad
+    CRC is still refused, a grant to another vehicle is not for us, and a grant sharing its
+    datagram with another frame still steps (through the generic parser)."""
+    g = _Ground()
+    with SitlServer(SitlConfig(listen_port=0, targets=[("127.0.0.1", g.port)],
+                               lockstep=True)) as srv:
+        g.marker()
+        assert g.addr is not None
+        bad = bytearray(g.mav.command_long_encode(1, 1, LOCKSTEP_CMD, 0, 100.0, 0, 0, 0, 0, 0,
+                                                  0).pack(g.mav))
+        bad[-1] ^= 0xFF
+        g.sock.sendto(bytes(bad), g.addr)
+        other = g.mav.command_long_encode(7, 1, LOCKSTEP_CMD, 0, 100.0, 0, 0, 0, 0, 0, 0)
+        g.sock.sendto(other.pack(g.mav), g.addr)
+        time.sleep(0.3)
+        assert srv.physics_steps == 0
+        assert srv.counters.get("bad_crc") == 1 and srv.counters.get("not_for_us") == 1
+        pair = (g.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(g.mav)
+                + g.mav.command_long_encode(1, 1, LOCKSTEP_CMD, 0, 40.0, 0, 0, 0, 0, 0,
+                                            0).pack(g.mav))
+        g.sock.sendto(pair, g.addr)
+        t_ms = g.marker()[0]
+        while t_ms == 0:  # keepalive markers sent before the grant arrived
+            t_ms = g.marker()[0]
+        assert t_ms == 40 and srv.physics_steps == 10
+        assert srv.counters["lockstep_grants"] == 1
+
+
 def test_sitl_lockstep_needs_whole_millisecond_ticks():
     r = run_cli("sitl", "--lockstep", "--physics-hz", "300", "--duration", "1", timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1
@@ -195,8 +224,17 @@ def test_same_case_gives_the_same_truth_bytes_and_agrees_with_speed_2(tmp_path):
     m = load_mission(PAPER)
     plan = solve_mission(m).plan
     runs = [_request(tmp_path / f"lock{i}", m, plan, True) for i in range(2)]
-    outs = [fly(r) for r in runs]
+    outs = [fly(runs[0])]  # this process runs one thread: the SITL is forked from it
+    other = threading.Event()
+    busy = threading.Thread(target=other.wait)
+    busy.start()
+    try:
+        outs.append(fly(runs[1]))  # another thread runs: the SITL is `python -m sim`
+    finally:
+        other.set()
+        busy.join()
     assert all(o.fly_exit == 0 for o in outs), [o.reason for o in outs]
+    assert [o.sitl_forked for o in outs] == [True, False]
     truth = [r.truth_csv.read_bytes() for r in runs]
     assert len(truth[0]) > 20_000 and truth[0] == truth[1]
     log = open_flight(runs[0].log)

@@ -9,12 +9,14 @@ clock at `speed`, as `ras-mav fly --sitl --speed S` does. A relay between them p
 lockstep's grants and markers untouched; faults with times (delay, jitter, bursts, outages)
 need the wall clock (`timeless`), and the campaign flies such cases so.
 
-Per flight: a fresh `python -m sim` (SitlProcess) at the plan's start on the ground, with the
-case's air and its truth CSV, sending to a free UDP port (or to a relay's port, which forwards
-to the ground's free port with the case's faults, scaled from vehicle to wall seconds); a
-Recorder on the case's log; `executive.fly`. The SITL's pid goes to `pidfile` first, so that a
-parent whose worker was SIGKILLed can end the orphaned SITL (`reap_pids`), and the SITL is
-also given a wall-clock `--duration` cap, so that nothing outlives a flight by long.
+Per flight: a fresh SITL process (SitlProcess; forked from the worker, which has imported
+`sim` already, when the worker runs one thread, else `python -m sim`) at the plan's start on
+the ground, with the case's air and its truth CSV, sending to a free UDP port (or to a
+relay's port, which forwards to the ground's free port with the case's faults, scaled from
+vehicle to wall seconds); a Recorder on the case's log; `executive.fly`. The SITL's pid goes
+to `pidfile` first, so that a parent whose worker was SIGKILLed can end the orphaned SITL
+(`reap_pids`), and the SITL is also given a wall-clock `--duration` cap, so that nothing
+outlives a flight by long.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ class FlightOutcome:
     max_tracking_error_m: float
     flight_time_s: float
     sitl_exit: int | None
+    sitl_forked: bool = False  # the SITL was forked from this process (not exec'd)
 
 
 def timeless(relay: tuple[str, ...] | list[str]) -> bool:
@@ -104,7 +107,7 @@ def fly(req: FlightRequest) -> FlightOutcome:
         up, down = _faults(req.relay_faults, speed)
         relay = Relay(("127.0.0.1", gcs), up, down, seed=a.seed).start()
     sitl = SitlProcess(options, relay.vehicle_port if relay else gcs, req.truth_csv,
-                       extra_args=("--duration", f"{cap_s:.0f}"))
+                       extra_args=("--duration", f"{cap_s:.0f}"), fork=True)
     link_error = ""
     try:
         sitl.start()
@@ -130,10 +133,11 @@ def fly(req: FlightRequest) -> FlightOutcome:
         if relay is not None:
             relay.stop()
     if link_error:
-        return FlightOutcome(2, False, False, link_error, 0.0, 0.0, sitl_exit)
+        return FlightOutcome(2, False, False, link_error, 0.0, 0.0, sitl_exit, sitl.forked)
     code = 130 if result.interrupted else 0 if result.ok else 1
     return FlightOutcome(code, bool(result.ok), bool(result.completed), result.reason,
-                         float(result.max_track_error_m), float(result.flight_time_s), sitl_exit)
+                         float(result.max_track_error_m), float(result.flight_time_s), sitl_exit,
+                         sitl.forked)
 
 
 def _faults(items: tuple[str, ...], speed: float):

@@ -1,12 +1,16 @@
-"""The local pool: N worker processes of our own, one case in flight per worker.
+"""The local pool: N worker processes of our own, up to IN_FLIGHT cases sent to each.
 
 Why not concurrent.futures: a SIGKILLed worker there breaks the whole executor and loses
 which case it held. Here the parent sends each case to one worker over its own pipe and
-watches the worker's process sentinel, so a death is tied to its case: that case goes back
-to the front of the queue for a fresh worker, and a case that has killed two workers is
-recorded as status "worker_died". Workers come from a forkserver (cheap, and never forked
-from a parent that holds the Parquet writer's threads) and ignore SIGINT: Ctrl-C is the
-parent's to handle, which stops them with SIGTERM (their `finally` blocks stop any SITL).
+watches the worker's process sentinel, so a death is tied to its case: a worker runs its
+cases in the order sent and answers each with its row, so the oldest unanswered one is the
+case it died in. That case goes back to the front of the queue for a fresh worker (the
+others it held go back unharmed), and a case that has killed two workers is recorded as
+status "worker_died". In plan mode a second case waits in the worker's pipe, so that the
+worker never waits for the parent between cases (a plan case is a few milliseconds).
+Workers come from a forkserver (cheap, and never forked from a parent that holds the Parquet
+writer's threads) and ignore SIGINT: Ctrl-C is the parent's to handle, which stops them with
+SIGTERM (their `finally` blocks stop any SITL).
 """
 
 from __future__ import annotations
@@ -16,13 +20,16 @@ import os
 import signal
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from ras_mav.campaign.cases import Case
 
 MAX_DEATHS = 2  # a case that kills this many workers is recorded as worker_died
+# cases sent to a worker ahead of its rows: a plan case takes milliseconds (the worker should
+# not wait for the parent), a flight seconds (one at a time balances the last ones best)
+IN_FLIGHT = {"plan": 2, "fly": 1}
 Row = dict[str, Any]
 
 
@@ -53,7 +60,7 @@ def _worker_main(conn: Connection, out_dir: str) -> None:
 class _Worker:
     proc: Any  # multiprocessing Process
     conn: Connection
-    case: Case | None = None
+    cases: deque[Case] = field(default_factory=deque)  # sent, no row yet (oldest first)
 
 
 class LocalPool:
@@ -63,7 +70,8 @@ class LocalPool:
         self.out_dir = out_dir
         self.on_death = on_death or (lambda case: None)
         self.ctx = mp.get_context("forkserver")
-        self.ctx.set_forkserver_preload(["ras_mav.campaign.execute"])
+        # fly cases fork their SITL from the worker (ras_mav/forked.py): import it once here
+        self.ctx.set_forkserver_preload(["ras_mav.campaign.execute", "sim.cli"])
         self.deaths = 0  # workers lost, over the whole run
 
     def _spawn(self) -> _Worker:
@@ -79,13 +87,14 @@ class LocalPool:
         queue: deque[Case] = deque(cases)
         died: dict[str, int] = {}
         workers = [self._spawn() for _ in range(min(self.n, len(cases)))]
+        depth = IN_FLIGHT.get(cases[0].mode, 1) if cases else 1
         try:
-            while queue or any(w.case is not None for w in workers):
+            while queue or any(w.cases for w in workers):
                 for w in workers:
-                    if w.case is None and queue:
-                        w.case = queue.popleft()
-                        w.conn.send(w.case)
-                busy = [w for w in workers if w.case is not None]
+                    while len(w.cases) < depth and queue:
+                        w.cases.append(queue.popleft())
+                        w.conn.send(w.cases[-1])
+                busy = [w for w in workers if w.cases]
                 ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], 0.5)
                 for w in busy:
                     if w.conn in ready or w.proc.sentinel in ready:
@@ -97,23 +106,22 @@ class LocalPool:
 
     def _collect(self, w: _Worker, on_row: Callable[[Row], None], died: dict[str, int],
                  queue: deque[Case]) -> bool:
-        """Take a row from w (True), or handle its death (False: replace it)."""
-        case = w.case
-        assert case is not None
+        """Take w's rows (True), or handle its death (False: replace it)."""
         try:
-            if w.conn.poll():
+            while w.cases and w.conn.poll():
                 row = w.conn.recv()
-                row["attempts"] = died.get(case.case_id, 0) + 1
-                w.case = None
+                row["attempts"] = died.get(w.cases.popleft().case_id, 0) + 1
                 on_row(row)
-                return True
+            if w.proc.is_alive() or not w.cases:
+                return True  # alive (a sentinel race), or it ended with nothing held
         except (EOFError, OSError):
             pass
-        if w.proc.is_alive():
-            return True  # a sentinel race: nothing yet
         w.proc.join()
         w.conn.close()
         self.deaths += 1
+        case = w.cases.popleft()  # the one it was running
+        queue.extendleft(reversed(w.cases))  # not started: back as they were
+        w.cases.clear()
         self.on_death(case)
         n = died[case.case_id] = died.get(case.case_id, 0) + 1
         if n >= MAX_DEATHS:
@@ -125,20 +133,20 @@ class LocalPool:
     def _stop(self, workers: list[_Worker]) -> None:
         for w in workers:
             try:
-                if w.case is None:
+                if not w.cases:
                     w.conn.send(None)
             except OSError:
                 pass
         for w in workers:
-            if w.case is not None and w.proc.is_alive():
+            if w.cases and w.proc.is_alive():
                 os.kill(w.proc.pid, signal.SIGTERM)
         for w in workers:
             w.proc.join(10.0)
             if w.proc.is_alive():
                 w.proc.kill()
                 w.proc.join(5.0)
-            if w.case is not None:
-                self.on_death(w.case)  # whatever it started (a SITL) ends with it
+            if w.cases:
+                self.on_death(w.cases[0])  # whatever it started (a SITL) ends with it
             w.conn.close()
 
 
