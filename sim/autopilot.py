@@ -237,8 +237,7 @@ class FlightController:
 
     def _update_landed(self, t_s: float) -> None:
         veh = self.vehicle
-        speed = float(np.linalg.norm(veh.vel_ned_mps))
-        landed = veh.on_ground and speed < LANDED_SPEED_MPS
+        landed = veh.on_ground and float(np.linalg.norm(veh.vel_ned_mps)) < LANDED_SPEED_MPS
         if landed and not self.landed:
             self._landed_t_s = t_s
             if self._airborne_since_arm or self.mode.behaviour == P.LAND:

@@ -89,6 +89,7 @@ class Params:
     ) -> None:
         self._specs = {s.name: s for s in SPECS}
         self._values = {s.name: default_value(s, px4_vehicle) for s in SPECS}
+        self.revision = 0  # counts the values set (users cache what they derive from them)
         if limits is not None:  # explicit limits (in-process API) win over the defaults
             for name, attr in _LIMIT_FIELDS:
                 self._values[name] = float(getattr(limits, attr))
@@ -118,6 +119,7 @@ class Params:
         if spec.integer and value != int(value):
             return False
         self._values[name] = float(value)
+        self.revision += 1
         self._apply()
         return True
 

@@ -96,17 +96,23 @@ class Px4PositionController:
     def __init__(self, params: Params) -> None:
         self.params = params
         self._vel_int = np.zeros(3)
+        self._gains_at: tuple[int, tuple[np.ndarray, ...]] | None = None
 
     def reset(self) -> None:
         self._vel_int = np.zeros(3)
 
-    def _gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _gains(self) -> tuple[np.ndarray, ...]:
+        """(pos_p, vel_p, vel_i, vel_d) per axis, rebuilt only when a parameter changed (they
+        are read twice per physics step; never modified in place)."""
         p = self.params
+        if self._gains_at is not None and self._gains_at[0] == p.revision:
+            return self._gains_at[1]
         pos_p = np.array([p["MPC_XY_P"], p["MPC_XY_P"], p["MPC_Z_P"]])
         vel_p = np.array([p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_P_ACC"], p["MPC_Z_VEL_P_ACC"]])
         vel_i = np.array([p["MPC_XY_VEL_I_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_Z_VEL_I_ACC"]])
         vel_d = np.array([p["MPC_XY_VEL_D_ACC"], p["MPC_XY_VEL_D_ACC"], p["MPC_Z_VEL_D_ACC"]])
-        return pos_p, vel_p, vel_i, vel_d
+        self._gains_at = (p.revision, (pos_p, vel_p, vel_i, vel_d))
+        return self._gains_at[1]
 
     def velocity_setpoint(self, sp: Setpoint, veh: VehicleModel, auto: bool) -> np.ndarray:
         """PositionControl::_positionControl: P on position + v_ff, limited (xy as a norm)."""

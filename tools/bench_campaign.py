@@ -8,9 +8,12 @@ flight, peak memory per worker, and how the cost grows with the number of cases.
 
 Each run is `ras-mav campaign` as a user runs it (a subprocess); its own summary gives the
 campaign's wall time (from the spec's expansion to the last row, workers' start included).
-Peak memory is the largest VmHWM of the pool's worker processes (children of its
-forkserver), sampled every 0.2 s; a worker's CPU counts its own and that of the SITL
-processes it has reaped (/proc stat utime + stime + cutime + cstime), so in fly mode it is
+`first row` is the time to the first row (the workers' start-up and one case); `steady` is
+the rate after it (rows 2..n over the rest of the wall time), which is what a long campaign
+runs at. The load average (1 min) is taken before and after each run: the machine is shared,
+so read a ratio with it. Peak memory is the largest VmHWM of the pool's worker processes
+(children of its forkserver), sampled every 0.2 s; a worker's CPU counts its own and that of
+the SITL processes it has reaped (/proc stat utime + stime + cutime + cstime), so in fly mode it is
 what a flight costs, planning, SITL and analysis included. Ratios are against the
 1-worker pool of the same run.
 """
@@ -78,6 +81,7 @@ def _cpu_s(pid: int) -> float:
 def run(spec: Path, out: Path, *args: str) -> dict:
     """One campaign; its summary plus the peak worker memory (MB) and the workers' CPU
     seconds (user + system, last sample before each worker ended)."""
+    load0 = os.getloadavg()[0]
     proc = subprocess.Popen([sys.executable, "-m", "ras_mav", "campaign", str(spec), "--out",
                              str(out), "--json", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
@@ -90,6 +94,7 @@ def run(spec: Path, out: Path, *args: str) -> dict:
         time.sleep(0.2)
     out_text = proc.stdout.read() if proc.stdout else ""
     summary = json.loads(out_text[out_text.index("{"):])
+    summary["load"] = (load0, os.getloadavg()[0])
     summary["peak_worker_mb"] = max(peak.values(), default=float("nan"))
     summary["worker_cpu_s"] = sum(cpu.values()) if cpu else float("nan")
     return summary
@@ -143,8 +148,8 @@ def _fly_rows(tmp: Path, flights: int, measure) -> dict[str, float]:
     wall = _spec(tmp, "fly-wall", body.format("lockstep = false\nspeed = 10.0"))
     lock = _spec(tmp, "fly-lockstep", body.format("lockstep = true"))
     rate = {}
-    for name, spec in (("x10", wall), ("lockstep", lock)):
-        for n in (1, 2):
+    for n in (1, 2):  # the pair to compare side by side (the load changes)
+        for name, spec in (("x10", wall), ("lockstep", lock)):
             label = f"fly {name}, pool {n} worker{'s' if n > 1 else ''}"
             rate[name, n] = measure(label, spec, "flights/min", "--workers", str(n),
                                     "--keep-logs", "none")["rate"]
@@ -172,14 +177,19 @@ def main(argv: list[str] | None = None) -> int:
             return run(spec, tmp / f"{label}-{i}".replace(" ", "_"), *extra)
 
         s = median_of(args.repeat, once)
-        rate = s["ran"] / s["wall_s"] * (60.0 if unit == "flights/min" else 1.0)
+        scale = 60.0 if unit == "flights/min" else 1.0
+        rate = s["ran"] / s["wall_s"] * scale
+        first = s.get("first_row_s") or 0.0
+        steady = (s["ran"] - 1) / max(1e-9, s["wall_s"] - first) * scale
         row = {"run": label, "cases": s["ran"], "wall_s": s["wall_s"], unit: rate,
-               "rate": rate, "unit": unit, "peak_worker_mb": s["peak_worker_mb"],
+               "rate": rate, "steady": steady, "first_row_s": first, "unit": unit,
+               "peak_worker_mb": s["peak_worker_mb"],
                "cpu_ms_per_case": 1e3 * s["worker_cpu_s"] / max(1, s["ran"]),
-               "passed": s["passed"], "statuses": s["statuses"]}
+               "passed": s["passed"], "statuses": s["statuses"], "load": s["load"]}
         rows.append(row)
-        print(f"{label}: {s['ran']} in {s['wall_s']:.1f} s = {rate:.1f} {unit}",
-              file=sys.stderr)
+        print(f"{label}: {s['ran']} in {s['wall_s']:.1f} s = {rate:.1f} {unit} (steady "
+              f"{steady:.1f}, first row {first:.2f} s, load {s['load'][0]:.1f}-"
+              f"{s['load'][1]:.1f})", file=sys.stderr)
         return row
 
     ratios: dict[str, float] = {}
@@ -199,7 +209,9 @@ def main(argv: list[str] | None = None) -> int:
             growth.append(measure(f"plan, pool 2 workers, {n} random starts", spec,
                                   "cases/s", "--workers", "2"))
         ratios.update({"pool 2 / 1 (plan)": p2["rate"] / p1["rate"],
-                       "Dask 2 / pool 2 (plan)": d2["rate"] / p2["rate"]})
+                       "pool 2 / 1 (plan, steady)": p2["steady"] / p1["steady"],
+                       "Dask 2 / pool 2 (plan)": d2["rate"] / p2["rate"],
+                       "Dask 2 / pool 2 (plan, steady)": d2["steady"] / p2["steady"]})
         per_case = [g["wall_s"] / g["cases"] for g in growth]
         ratios.update({f"time per case, {g['cases']} vs {growth[0]['cases']} cases":
                        t / per_case[0] for g, t in zip(growth, per_case, strict=True)})
@@ -208,14 +220,14 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"rows": rows, "ratios": ratios}, indent=1))
         return 0
     print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores)\n")
-    print("| run | cases | wall s | rate | worker CPU ms per case (with its SITLs) | "
-          "peak worker MB | passed | statuses |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| run | cases | wall s | rate | steady rate | first row s | worker CPU ms per case "
+          "(with its SITLs) | peak worker MB | passed | load before-after |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        st = ", ".join(f"{k} {v}" for k, v in r["statuses"].items())
         print(f"| {r['run']} | {r['cases']} | {r['wall_s']:.1f} | {r['rate']:.1f} {r['unit']} "
-              f"| {r['cpu_ms_per_case']:.0f} | {r['peak_worker_mb']:.0f} | {r['passed']} "
-              f"| {st} |")
+              f"| {r['steady']:.1f} | {r['first_row_s']:.2f} | {r['cpu_ms_per_case']:.0f} "
+              f"| {r['peak_worker_mb']:.0f} | {r['passed']} "
+              f"| {r['load'][0]:.1f}-{r['load'][1]:.1f} |")
     print()
     for k, v in ratios.items():
         print(f"- {k}: {v:.2f}")

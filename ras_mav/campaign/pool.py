@@ -70,8 +70,6 @@ class LocalPool:
         self.out_dir = out_dir
         self.on_death = on_death or (lambda case: None)
         self.ctx = mp.get_context("forkserver")
-        # fly cases fork their SITL from the worker (ras_mav/forked.py): import it once here
-        self.ctx.set_forkserver_preload(["ras_mav.campaign.execute", "sim.cli"])
         self.deaths = 0  # workers lost, over the whole run
 
     def _spawn(self) -> _Worker:
@@ -86,8 +84,12 @@ class LocalPool:
         """Run every case; on_row gets each row once (in completion order)."""
         queue: deque[Case] = deque(cases)
         died: dict[str, int] = {}
+        fly = any(c.mode == "fly" for c in cases)
+        # fly cases fork their SITL from the worker (ras_mav/forked.py): import it once, in
+        # the forkserver (it starts with the first worker)
+        self.ctx.set_forkserver_preload(["ras_mav.campaign.execute", *(["sim.cli"] * fly)])
         workers = [self._spawn() for _ in range(min(self.n, len(cases)))]
-        depth = IN_FLIGHT.get(cases[0].mode, 1) if cases else 1
+        depth = IN_FLIGHT["fly" if fly else "plan"]
         try:
             while queue or any(w.cases for w in workers):
                 for w in workers:

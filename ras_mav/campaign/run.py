@@ -38,6 +38,7 @@ class Summary:
     ran: int  # in this run
     skipped: int  # already in DIR (--resume)
     wall_s: float
+    first_row_s: float | None = None  # until the first row: worker start-up and one case
     statuses: dict[str, int] = field(default_factory=dict)  # this run's rows
     passed: int = 0
     failures: int = 0
@@ -72,6 +73,8 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, backend: Backend, resume: bo
     t0 = time.monotonic()
 
     def on_row(row: dict[str, Any]) -> None:
+        if summary.first_row_s is None:
+            summary.first_row_s = time.monotonic() - t0
         _keep_or_drop_log(out_dir, row, keep_logs)
         store.add(row)
         statuses[row["status"]] += 1
