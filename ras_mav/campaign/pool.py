@@ -30,6 +30,11 @@ MAX_DEATHS = 2  # a case that kills this many workers is recorded as worker_died
 # cases sent to a worker ahead of its rows: a plan case takes milliseconds (the worker should
 # not wait for the parent), a flight seconds (one at a time balances the last ones best)
 IN_FLIGHT = {"plan": 2, "fly": 1}
+# what a fly case imports on its first flight: the SITL it forks (ras_mav/forked.py), the
+# flight stack, the recorder and the analysis (about 0.2 CPU s per worker)
+FLY_PRELOAD = ("sim.cli", "ras_mav.campaign.flycase", "ras_mav.executive", "ras_mav.relay",
+               "ras_mav.link.transport", "ras_mav.record", "ras_mav.record.reader",
+               "ras_mav.analyze.report")
 Row = dict[str, Any]
 
 
@@ -85,9 +90,9 @@ class LocalPool:
         queue: deque[Case] = deque(cases)
         died: dict[str, int] = {}
         fly = any(c.mode == "fly" for c in cases)
-        # fly cases fork their SITL from the worker (ras_mav/forked.py): import it once, in
-        # the forkserver (it starts with the first worker)
-        self.ctx.set_forkserver_preload(["ras_mav.campaign.execute", *(["sim.cli"] * fly)])
+        # imported once, in the forkserver (it starts with the first worker), not per worker
+        self.ctx.set_forkserver_preload(["ras_mav.campaign.execute",
+                                         *(FLY_PRELOAD if fly else ())])
         workers = [self._spawn() for _ in range(min(self.n, len(cases)))]
         depth = IN_FLIGHT["fly" if fly else "plan"]
         try:
