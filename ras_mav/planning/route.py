@@ -341,8 +341,10 @@ def axis_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
     """Per-axis sample bounds (lo, hi), each (n + 2, 2), from the side assignment.
 
     Samples 0..n+1; row k holds the bounds on sample k from the sides given to steps k-1
-    and k (steps 0..n-1 avoid the boxes; samples n and n+1 are the target's business).
-    Returns None when the start satisfies no side of some box (too close to it).
+    and k (steps 0..n-1 follow the route). The braking step n and the rest at sample n+1
+    keep step n-1's sides: a target that overlaps a box's margin (a maze's corner cell)
+    must not let the last step brake into it. Returns None when the start satisfies no
+    side of some box (too close to it).
     """
     pts, lo, hi = _field_bounds(geo, points, x0_xy, n)
     if not geo.boxes or n == 0:
@@ -359,10 +361,12 @@ def axis_bounds(geo: Geometry, points: np.ndarray, x0_xy: np.ndarray, n: int):
         if upper:
             both[:n] = step
             both[1:n + 1] = np.minimum(both[1:n + 1], step)
+            both[n + 1] = step[n - 1]
             hi[:, axis] = np.minimum(hi[:, axis], both)
         else:
             both[:n] = step
             both[1:n + 1] = np.maximum(both[1:n + 1], step)
+            both[n + 1] = step[n - 1]
             lo[:, axis] = np.maximum(lo[:, axis], both)
     return lo, hi
 

@@ -71,9 +71,10 @@ class RouteLpParams(PlannerParams):
 
     margin: float | None = None  # preferred clearance (field units, >= 0); None: the
     #                               mission's [avoid] margin (problem.margin)
-    max_up: int = 6  # LP horizons tried above the first estimate N0 (growing strides of
-    #                  max(1, N0 // 50) steps: up to 16 strides above it, then bisected
-    #                  back), >= 0
+    max_up: int = 10  # LP horizons tried above the first estimate N0 (growing strides of
+    #                   max(1, N0 // 50) steps: up to 46 strides, about 1.9 N0, above it,
+    #                   then bisected back), >= 0; a route whose timing fails near its
+    #                   estimate (a forest's slalom) often fits at 1.4-1.5 N0
     max_down: int = 6  # LP horizons tried below a feasible one, >= 0
     estimate_scale: float = 1.0  # first horizon = scale * route time estimate, > 0
     use_cache: bool = True  # reuse the route geometry of a geometry seen before
