@@ -30,6 +30,21 @@ def test_each_family_plans_verified_at_the_mission_margin(family, size, count):
     assert v.min_clearance >= 0.1 - 1e-6
 
 
+
+@pytest.mark.parametrize("family,seed,size,count", [("maze", 5, 0, -1), ("maze", 9, 0, -1),
+                                                    ("forest", 3, 20, 200)])
+def test_the_margin_is_kept_where_the_last_step_or_a_late_horizon_decides(family, seed, size,
+                                                                          count):
+    """Maze seeds 5 and 9: the target cell overlaps a wall's margin, and the braking step
+    after the reach sample braked into it (margin fell to 0). Forest seed 3: the route's
+    timing fits only at 1.4 N0, past the upward search's old reach (fell to 0.05)."""
+    p = make_map(family, seed=seed, size=size, count=count)
+    res = plan(p)
+    assert res.status is PlanStatus.EXACT_SOLUTION, res.message
+    assert res.stats["margin_used"] == 0.1, res.message
+    v = verify(p, res.plan)
+    assert v.ok and v.min_clearance >= 0.1 - 1e-6
+
 def slot(width):
     """A wall across a 5x5 field at y in [2, 2.5] with one slot of `width` at x = 2.5."""
     walls = (Box(0.0, 2.5, 2.0, 2.5), Box(2.5 + width, 5.0, 2.0, 2.5))
