@@ -2,7 +2,9 @@
 
 Each log is a real flight on the SITL (`python -m sim` at --speed, default 20) recorded by
 the real Recorder: the paper's field flown along a fixed axis-by-axis plan, then a stay in
-the target for the rest of the duration (setpoints at 50 Hz throughout, full telemetry).
+the target for the rest of the duration (setpoints at 50 Hz throughout, full telemetry),
+on the ideal vehicle (`--vehicle ideal`: PX4's cascade overshoots the plan's bang-bang
+corners, and the logs should hold the spec so that every check runs to the end).
 Analysis = open_flight (GC paused, as the CLI does) + analyze + the Markdown summary;
 figures and HTML are timed separately on the shortest log. Medians of --repeat runs.
 
@@ -46,7 +48,8 @@ def main(argv: list[str] | None = None) -> int:
         path = work / f"flight-{int(dur)}s.mcap"
         t = time.perf_counter()
         if not (args.reuse and path.exists()):
-            options = SitlOptions.for_mission(mission, args.speed, airborne=True)
+            options = SitlOptions.for_mission(mission, args.speed, airborne=True,
+                                              vehicle="ideal")
             record_flight(mission, plan, path, options, stay_s=max(1.0, dur - plan.duration_s))
         gen_s = time.perf_counter() - t
         times, n_msgs, ok = [], 0, None

@@ -87,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         p = axis_plan(m, [(4.5, 0.5), (4.5, 4.5)])
         for dur in (int(x) for x in args.durations.split(",")):
             path = work / f"flight-{dur}s.mcap"
-            record_flight(m, p, path, SitlOptions.for_mission(m, args.speed, airborne=True),
+            record_flight(m, p, path, SitlOptions.for_mission(m, args.speed, airborne=True,
+                                                        vehicle="ideal"),
                           stay_s=max(1.0, dur - p.duration_s))
             mb = path.stat().st_size / 1e6
             cases.append((f"analyze, {dur // 60} min flight log ({mb:.1f} MB)",
