@@ -31,7 +31,8 @@ MiB = 1 << 20
 LIMITS_BYTES: dict[str, int] = {
     "mission": 1 * MiB,
     "plan": 16 * MiB,  # a 100,000-step plan (the most a plan may hold) is about 12 MB
-    "log": 32 * MiB,  # about an hour of flight (28.9 MB measured); analyze: 59 MB per MB
+    "log": 96 * MiB,  # about 75 min of flight at PX4's link rates (75.6 MB per hour
+    #                  measured); analyze holds about 27 MB per MB of log
     "attachment": 16 * MiB,
     "key": 4096,
 }

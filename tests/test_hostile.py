@@ -287,3 +287,21 @@ def test_planning_time_limit_is_held(tmp_path, cli):
     assert r.returncode == 1, r.stdout + r.stderr
     assert "timeout" in r.stdout or "time limit of 0.001 s" in one_line(r), r.stdout + r.stderr
     assert time.monotonic() - t0 < 10 and not (tmp_path / "o" / "plan.json").exists()
+
+
+def test_a_log_past_its_size_limit_is_refused_before_reading(tmp_path, cli):
+    """A real log made sparse past the default limit (96 MiB, about 75 min of PX4-rate
+    flight): one line naming the limit and the size found, exit 2; under --max-input-mb it
+    is read (and found damaged, not too big)."""
+    from ras_mav.fileio import LIMITS_BYTES
+
+    path = hostile.logs(tmp_path / "l")["frame-raw-number"]
+    big = tmp_path / "big.mcap"
+    big.write_bytes(path.read_bytes())
+    with big.open("r+b") as fh:
+        fh.truncate(LIMITS_BYTES["log"] + 1)
+    r = cli("analyze", str(big))
+    assert r.returncode == 2
+    assert "expected a log file of at most 96 MiB" in one_line(r), r.stderr
+    r = cli("analyze", str(big), "--max-input-mb", "200")
+    assert r.returncode == 2 and "at most" not in one_line(r), r.stderr
