@@ -5,17 +5,21 @@ flight, peak memory per worker, and how the cost grows with the number of cases.
     python tools/bench_campaign.py                 # Markdown table
     python tools/bench_campaign.py --quick --json  # fewer cases
     python tools/bench_campaign.py --fly-only      # the fly rows only
+    python tools/bench_campaign.py --fly-only --flights 16 --repeat 3
 
 Each run is `ras-mav campaign` as a user runs it (a subprocess); its own summary gives the
 campaign's wall time (from the spec's expansion to the last row, workers' start included).
 `first row` is the time to the first row (the workers' start-up and one case); `steady` is
 the rate after it (rows 2..n over the rest of the wall time), which is what a long campaign
-runs at. The load average (1 min) is taken before and after each run: the machine is shared,
-so read a ratio with it. Peak memory is the largest VmHWM of the pool's worker processes
-(children of its forkserver), sampled every 0.2 s; a worker's CPU counts its own and that of
-the SITL processes it has reaped (/proc stat utime + stime + cutime + cstime), so in fly mode it is
-what a flight costs, planning, SITL and analysis included. Ratios are against the
-1-worker pool of the same run.
+runs at. `busy` is the share of the workers' wall time spent inside cases (the rows' own
+wall_s over workers x campaign wall): the rest is the pool's start-up and IPC, its own
+overhead. A case's wall time against its CPU time (`case wall ms` and `CPU ms` per case) is
+the machine's sharing: on a machine shared with others a case waits for a core. The load
+average (1 min) is taken before and after each run. Peak memory is the largest VmHWM of the
+pool's worker processes (children of its forkserver), sampled every 0.2 s; a worker's CPU
+counts its own and that of the SITL processes it has reaped (/proc stat utime + stime +
+cutime + cstime), so in fly mode it is what a flight costs, planning, SITL and analysis
+included. Ratios are against the 1-worker pool of the same run.
 """
 
 from __future__ import annotations
@@ -95,6 +99,10 @@ def run(spec: Path, out: Path, *args: str) -> dict:
     out_text = proc.stdout.read() if proc.stdout else ""
     summary = json.loads(out_text[out_text.index("{"):])
     summary["load"] = (load0, os.getloadavg()[0])
+    import pyarrow.parquet as pq  # the rows' own wall times: how busy the workers were
+
+    summary["case_wall_s"] = float(sum(pq.read_table(out / "results.parquet",
+                                                     columns=["wall_s"])["wall_s"].to_pylist()))
     summary["peak_worker_mb"] = max(peak.values(), default=float("nan"))
     summary["worker_cpu_s"] = sum(cpu.values()) if cpu else float("nan")
     return summary
@@ -142,8 +150,9 @@ def median_of(n: int, fn) -> dict:
 
 def _fly_rows(tmp: Path, flights: int, measure) -> dict[str, float]:
     """Fly flights/min, wall clock x10 and lockstep, 1 and 2 workers; their ratios."""
-    starts = ", ".join(f"[{0.5 + (i % 4) * 0.5}, 0.0, {0.5 + (i // 4) * 2.0}, 0.0]"
-                       for i in range(flights))
+    # rows of 4 free starts at y = 0.5, 2.5: x = 0.5-2.0 (the first 8), then 0.25-1.75
+    starts = ", ".join(f"[{0.5 - (i // 8 % 2) * 0.25 + (i % 4) * 0.5}, 0.0, "
+                       f"{0.5 + (i // 4 % 2) * 2.0}, 0.0]" for i in range(flights))
     body = f'mode = "fly"\n{{}}\n[campaign.starts]\nlist = [{starts}]\n'
     wall = _spec(tmp, "fly-wall", body.format("lockstep = false\nspeed = 10.0"))
     lock = _spec(tmp, "fly-lockstep", body.format("lockstep = true"))
@@ -165,10 +174,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement (median)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--fly-only", action="store_true", help="only the fly rows")
+    ap.add_argument("--flights", type=int, default=None,
+                    help="fly cases per run (default 8, 4 with --quick)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="ras-mav-bench-campaign-"))
     n_grid = 12 if args.quick else 20
-    flights = 4 if args.quick else 8
+    flights = args.flights or (4 if args.quick else 8)
     grid = _spec(tmp, "grid", f"[campaign.starts]\ngrid = [{n_grid}, {n_grid}]\n")
     rows: list[dict] = []
 
@@ -181,11 +192,14 @@ def main(argv: list[str] | None = None) -> int:
         rate = s["ran"] / s["wall_s"] * scale
         first = s.get("first_row_s") or 0.0
         steady = (s["ran"] - 1) / max(1e-9, s["wall_s"] - first) * scale
+        workers = int(extra[extra.index("--workers") + 1]) if "--workers" in extra else 2
+        busy = s["case_wall_s"] / (workers * max(1e-9, s["wall_s"]))
         row = {"run": label, "cases": s["ran"], "wall_s": s["wall_s"], unit: rate,
                "rate": rate, "steady": steady, "first_row_s": first, "unit": unit,
                "peak_worker_mb": s["peak_worker_mb"],
                "cpu_ms_per_case": 1e3 * s["worker_cpu_s"] / max(1, s["ran"]),
-               "passed": s["passed"], "statuses": s["statuses"], "load": s["load"]}
+               "passed": s["passed"], "statuses": s["statuses"], "load": s["load"],
+               "busy": busy, "case_wall_ms": 1e3 * s["case_wall_s"] / max(1, s["ran"])}
         rows.append(row)
         print(f"{label}: {s['ran']} in {s['wall_s']:.1f} s = {rate:.1f} {unit} (steady "
               f"{steady:.1f}, first row {first:.2f} s, load {s['load'][0]:.1f}-"
@@ -220,12 +234,13 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"rows": rows, "ratios": ratios}, indent=1))
         return 0
     print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores)\n")
-    print("| run | cases | wall s | rate | steady rate | first row s | worker CPU ms per case "
-          "(with its SITLs) | peak worker MB | passed | load before-after |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| run | cases | wall s | rate | steady rate | first row s | busy | case wall ms | "
+          "worker CPU ms per case (with its SITLs) | peak worker MB | passed | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['run']} | {r['cases']} | {r['wall_s']:.1f} | {r['rate']:.1f} {r['unit']} "
-              f"| {r['steady']:.1f} | {r['first_row_s']:.2f} | {r['cpu_ms_per_case']:.0f} "
+              f"| {r['steady']:.1f} | {r['first_row_s']:.2f} | {r['busy']:.0%} "
+              f"| {r['case_wall_ms']:.0f} | {r['cpu_ms_per_case']:.0f} "
               f"| {r['peak_worker_mb']:.0f} | {r['passed']} "
               f"| {r['load'][0]:.1f}-{r['load'][1]:.1f} |")
     print()
