@@ -97,10 +97,16 @@ class LocalPool:
         depth = IN_FLIGHT["fly" if fly else "plan"]
         try:
             while queue or any(w.cases for w in workers):
-                for w in workers:
+                for i, w in enumerate(workers):
                     while len(w.cases) < depth and queue:
+                        if not self._send(w, queue[0]):
+                            if not w.cases:  # gone between cases: nothing lost, replace it
+                                w.proc.join(5.0)
+                                w.conn.close()
+                                self.deaths += 1
+                                workers[i] = self._spawn()
+                            break
                         w.cases.append(queue.popleft())
-                        w.conn.send(w.cases[-1])
                 busy = [w for w in workers if w.cases]
                 ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], 0.5)
                 for w in busy:
@@ -111,6 +117,15 @@ class LocalPool:
         finally:
             self._stop(workers)
 
+    @staticmethod
+    def _send(w: _Worker, case: Case) -> bool:
+        """Send a case; False if the worker is gone (its sentinel then tells the pool)."""
+        try:
+            w.conn.send(case)
+            return True
+        except OSError:
+            return False
+
     def _collect(self, w: _Worker, on_row: Callable[[Row], None], died: dict[str, int],
                  queue: deque[Case]) -> bool:
         """Take w's rows (True), or handle its death (False: replace it)."""
@@ -119,13 +134,15 @@ class LocalPool:
                 row = w.conn.recv()
                 row["attempts"] = died.get(w.cases.popleft().case_id, 0) + 1
                 on_row(row)
-            if w.proc.is_alive() or not w.cases:
-                return True  # alive (a sentinel race), or it ended with nothing held
+            if w.proc.is_alive():
+                return True  # a sentinel race: nothing yet
         except (EOFError, OSError):
             pass
         w.proc.join()
         w.conn.close()
         self.deaths += 1
+        if not w.cases:
+            return False  # it died between cases: nothing to retry
         case = w.cases.popleft()  # the one it was running
         queue.extendleft(reversed(w.cases))  # not started: back as they were
         w.cases.clear()
