@@ -57,7 +57,7 @@ def _problem(size: float, boxes: list[Box], target: Box | None = None) -> Proble
                    AvoidStrength.CONTINUOUS, MARGIN)
 
 
-def _separation(a: Box, b: Box) -> float:
+def separation(a: Box, b: Box) -> float:
     """Chebyshev-style gap between two boxes: the larger of the per-axis gaps (<= 0: overlap)."""
     return max(a.x_lo - b.x_hi, b.x_lo - a.x_hi, a.y_lo - b.y_hi, b.y_lo - a.y_hi)
 
@@ -82,12 +82,12 @@ def place_boxes(seed: int, size: float, count: int, side_lo: float, side_hi: flo
         w, h = rng.uniform(side_lo, side_hi, 2)
         x, y = rng.uniform(gap, size - gap - w), rng.uniform(gap, size - gap - h)
         box = Box(float(x), float(x + w), float(y), float(y + h))
-        if (_separation(box, target) < _CLEAR or _separation(box, start) < _CLEAR + MARGIN):
+        if (separation(box, target) < _CLEAR or separation(box, start) < _CLEAR + MARGIN):
             continue
         ci, cj = int(box.x_lo // cell), int(box.y_lo // cell)
         near = (b for di in (-1, 0, 1) for dj in (-1, 0, 1)
                 for b in buckets.get((ci + di, cj + dj), ()))
-        if any(_separation(box, b) < gap for b in near):
+        if any(separation(box, b) < gap for b in near):
             continue
         boxes.append(box)
         buckets.setdefault((ci, cj), []).append(box)

@@ -167,6 +167,12 @@ class Relay:
     def vehicle_port(self) -> int:
         return self._vehicle_port
 
+    @property
+    def ground_address(self) -> tuple[str, int]:
+        """The relay's own address on the ground's side (the ground's replies arrive here)."""
+        host, port = self._gs.getsockname()[:2]
+        return str(host), int(port)
+
     def start(self) -> Relay:
         self._t0 = time.monotonic()
         self._thread = threading.Thread(target=self._run, name="relay", daemon=True)

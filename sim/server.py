@@ -195,6 +195,17 @@ class SitlServer:
         """Vehicle time of the physics, seconds."""
         return self._t_s
 
+    @property
+    def running(self) -> bool:
+        """The vehicle loop runs (started, not stopped, not ended)."""
+        thread = self._thread
+        return thread is not None and thread.is_alive()
+
+    def operator_mode(self, name: str) -> None:
+        """An operator switches the mode (a remote-control switch), as a SET_MODE would."""
+        with self._lock:
+            self.fc.set_mode(self.persona.mode(name), self._t_s)
+
     def counters_line(self) -> str:
         with self._lock:
             items = " ".join(f"{k}={v}" for k, v in sorted(self.counters.items()))

@@ -32,6 +32,6 @@ def test_worker_row_and_table():
 
 def test_killed_run_is_counted_as_such():
     bench = _bench()
-    bench._GRACE_S = 0.0  # the worker's imports alone outlast a zero limit
+    bench.GRACE_S = 0.0  # the worker's imports alone outlast a zero limit
     r = bench.run_one("random-boxes", 8.0, 6, 1, "prm", 0.0)
     assert r["status"] == "killed" and not r["verified"]

@@ -258,12 +258,11 @@ def test_vehicle_refusing_offboard_and_silent_link(tmp_path):
 
         def progress(line: str, server=server, case=case, lines=lines) -> None:
             lines.append(line)
-            if line.startswith("[ stream]") and server._thread is not None:
+            if line.startswith("[ stream]") and server.running:
                 if case == "silent":
                     server.stop()
-                else:
-                    with server._lock:  # an operator takes over: the mode changes to POSCTL
-                        server.fc._switch(server.persona.mode("POSCTL"))
+                else:  # an operator takes over: the mode changes to POSCTL
+                    server.operator_mode("POSCTL")
 
         try:
             result = fly(mission, plan, link, rec, speed=10.0, progress=progress)

@@ -47,9 +47,9 @@ def test_gap_respected(family):
     f = p.field
     for i, a in enumerate(boxes):
         assert a.x_lo >= f.x_lo + maps.GAP - 1e-12 and a.y_hi <= f.y_hi - maps.GAP + 1e-12
-        assert maps._separation(a, p.target.box) >= 0.3 - 1e-12
+        assert maps.separation(a, p.target.box) >= 0.3 - 1e-12
         for b in boxes[i + 1:]:
-            assert maps._separation(a, b) >= maps.GAP - 1e-12
+            assert maps.separation(a, b) >= maps.GAP - 1e-12
 
 
 def test_count_and_size():

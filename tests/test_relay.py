@@ -136,7 +136,7 @@ def test_relay_locks_onto_one_vehicle(target, locked):
             peers[sysid].sendto(_heartbeat(sysid, gcs=sysid == 255), to_vehicle)
             ground.recvfrom(65535)  # forwarded down, whoever sent it
         assert relay.vehicle_sysid == locked
-        ground.sendto(b"for the vehicle", relay._gs.getsockname())  # the ground's reply
+        ground.sendto(b"for the vehicle", relay.ground_address)  # the ground's reply
         got = {}
         for sysid, sock in peers.items():
             try:

@@ -27,7 +27,7 @@ def test_fuzz_leaves_vehicle_running_and_unmoved():
                     time.sleep(0.01)
         time.sleep(0.5)
         after = srv.truth()
-        assert srv._thread is not None and srv._thread.is_alive()
+        assert srv.running
         assert recv(link, "HEARTBEAT", 3) is not None
         assert after.armed and after.mode == "LOITER" and after.t_s > before.t_s
         assert np.array_equal(after.pos_ned_m, before.pos_ned_m)

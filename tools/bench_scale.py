@@ -44,7 +44,7 @@ FULL = [("random-boxes", 10, 15), ("random-boxes", 20, 40), ("random-boxes", 20,
         ("random-boxes", 50, 150), ("random-boxes", 50, 300), ("large", 100, 1000),
         ("forest", 10, 50), ("forest", 20, 200), ("corridors", 10, -1),
         ("corridors", 20, -1), ("maze", 9, -1), ("maze", 15, -1)]
-_GRACE_S = 20.0
+GRACE_S = 20.0
 
 
 def _peak_mb() -> float:
@@ -121,14 +121,14 @@ def run_one(family: str, size: float, count: int, seed: int, planner: str,
     t0 = time.perf_counter()
     try:
         out = subprocess.run(cmd, capture_output=True, text=True, env=env,
-                             timeout=limit_s + _GRACE_S + verify_s)
+                             timeout=limit_s + GRACE_S + verify_s)
     except subprocess.TimeoutExpired as exc:
         partial = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
         if partial.strip():  # planned in time; the verifier did not finish
             return dict(json.loads(partial.strip().splitlines()[-1]))
         return {"status": "killed", "solved": False, "verified": False,
                 "time_s": time.perf_counter() - t0, "mem_mb": None, "ratio": None,
-                "message": f"killed after {limit_s + _GRACE_S:g} s"}
+                "message": f"killed after {limit_s + GRACE_S:g} s"}
     if out.returncode != 0 or not out.stdout.strip():
         tail = (out.stderr.strip().splitlines() or ["no output"])[-1]
         return {"status": "error", "solved": False, "verified": False,
@@ -316,7 +316,7 @@ def main() -> int:
     rows = _run_all(maps_, seeds, planners, limit, a.verify_time)
     header = (f"# Planning cost growth (`tools/bench_scale.py{' --quick' if a.quick else ''}`)"
               f"\n\n{seeds} seed(s) per map, {limit:g} s time limit per run (a planner that "
-              f"ignores it is killed at +{_GRACE_S:g} s; the verifier gets {a.verify_time:g} s "
+              f"ignores it is killed at +{GRACE_S:g} s; the verifier gets {a.verify_time:g} s "
               f"more), one subprocess per run, {os.cpu_count()} cores. Times include failed "
               "runs. T / T_lb: flight time of verified plans over the obstacle-free per-axis "
               "bound.\n" + note)

@@ -11,7 +11,9 @@ UNSUPPORTED is not in lockstep. A grant without a marker is sent again every RES
 vehicle counts as gone and the clock runs on the wall (so the watchdog sees the link lost).
 Grants and markers are the simulation's clock, not the flight's link: they are neither
 recorded nor delivered to subscribers, nor counted as traffic from the vehicle (the log's
-`lockstep` metadata counts them).
+`lockstep` metadata counts them). The pump drives the Link's Receiver through its public
+interface (`read`, `deliver`, `stop`, `read_error`) and sends grants with
+`Sender.send_control`.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from ras_mav.link import _protocol as protocol
 from ras_mav.lockstep import LockstepClock
 
 if TYPE_CHECKING:
+    from ras_mav.link.receive import Receiver
+    from ras_mav.link.send import Sender
     from ras_mav.link.transport import Link
 
 LOCKSTEP_CMD = 31010  # MAV_CMD_USER_1
@@ -81,10 +85,10 @@ def _marker(msg: Any) -> bool:
 
 
 class Pump:
-    """Runs on the Link's reader thread in place of its plain read loop."""
+    """Runs on the Link's reader thread in place of the Receiver's plain read loop."""
 
-    def __init__(self, link: Link, clock: LockstepClock) -> None:
-        self.link, self.clock = link, clock
+    def __init__(self, rx: Receiver, tx: Sender, clock: LockstepClock) -> None:
+        self.rx, self.tx, self.clock = rx, tx, clock
         self._vehicle = (0, 0)  # sysid, compid the grants go to (the marker's sender)
         self._confirmation = 0
 
@@ -92,12 +96,12 @@ class Pump:
         try:
             self._run()
         except (OSError, ValueError) as exc:
-            self.link.read_error = str(exc)
+            self.rx.read_error = str(exc)
             self.clock.free_run(f"read error: {exc}")
             self._free_loop()
 
     def _run(self) -> None:
-        clock, stop = self.clock, self.link._stop
+        clock, stop = self.clock, self.rx.stop
         got = self._first_marker()
         if got is None:
             return
@@ -127,7 +131,7 @@ class Pump:
         """Datagrams until the first step marker (probing once the vehicle is heard)."""
         items: list[Any] = []
         heard, last_probe = False, -1e9
-        stop = self.link._stop
+        stop = self.rx.stop
         while not stop.is_set() and not self.clock.closed:
             if heard and time.monotonic() - last_probe >= RESEND_WALL_S:
                 self._grant(0)
@@ -154,7 +158,7 @@ class Pump:
         self._grant(target_ms)
         items: list[Any] = []
         start = last = time.monotonic()
-        stop, now_ms = self.link._stop, self.clock.now_ms
+        stop, now_ms = self.rx.stop, self.clock.now_ms
         while not stop.is_set():
             for item in self._read(RESEND_WALL_S):
                 items.append(item)
@@ -173,7 +177,7 @@ class Pump:
 
     def _free_loop(self) -> None:
         """After a stall: frames of FRAME_MS wall time, datagrams delivered at each end."""
-        clock, stop = self.clock, self.link._stop
+        clock, stop = self.clock, self.rx.stop
         while clock.settle(stop):
             end = time.monotonic() + clock.frame_ms / 1000.0
             items: list[Any] = []
@@ -183,19 +187,16 @@ class Pump:
             self._deliver(items)
 
     def _grant(self, until_ms: int) -> None:
-        link = self.link
         sysid, compid = self._vehicle
-        link.send_control(link._mav.command_long_encode(sysid, compid, LOCKSTEP_CMD,
-                                                self._confirmation % 256, float(until_ms),
-                                                0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        self.tx.send_control(self.tx.codec.mav.command_long_encode(
+            sysid, compid, LOCKSTEP_CMD, self._confirmation % 256, float(until_ms),
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
 
     def _read(self, timeout_s: float) -> list[Any]:
         """The parsed messages (and unparsed bytes) of the next datagram, [] if none."""
-        data = self.link._read_datagram(timeout_s)
-        return self.link._parse_datagram(data) if data else []
+        return self.rx.read(timeout_s)
 
     def _deliver(self, items: list[Any]) -> None:
-        t = self.clock.monotonic_ns()
-        for item in items:
-            if isinstance(item, bytes) or not _marker(item):
-                self.link._deliver_rx(item, t)
+        """The frame's datagrams to the flight, stamped with its end; markers stay here."""
+        self.rx.deliver([item for item in items if isinstance(item, bytes) or not _marker(item)],
+                        self.clock.monotonic_ns())

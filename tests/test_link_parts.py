@@ -1,0 +1,153 @@
+"""The Link's parts on their own: Codec (pack, parse, sign), Wire (bytes over a real UDP
+socket), Receiver and Sender (frames, counters, tap and subscribers). Each test runs on
+127.0.0.1 in well under a second and needs no vehicle."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mav2
+
+from ras_mav.clock import WALL
+from ras_mav.link.codec import Codec, parse_one
+from ras_mav.link.frame import MavFrame, is_signed
+from ras_mav.link.receive import Receiver
+from ras_mav.link.send import Sender
+from ras_mav.link.wire import Wire
+from ras_mav.sitl_process import free_udp_port
+
+KEY = bytes(range(32))
+
+
+def _vehicle_bytes(n: int, sysid: int = 1) -> list[bytes]:
+    """n HEARTBEAT frames as a vehicle would pack them."""
+    mav = mav2.MAVLink(None, sysid, 1)
+    out = []
+    for _ in range(n):
+        out.append(bytes(mav.heartbeat_encode(2, 12, 0, 0, 0).pack(mav)))
+        mav.seq += 1  # pack() leaves the sequence number as it is
+    return out
+
+
+@pytest.fixture
+def udp() -> Iterator[tuple[Wire, socket.socket]]:
+    """A Wire listening on a free port (udpin) and a plain socket playing the vehicle."""
+    port = free_udp_port()
+    wire = Wire(mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", autoreconnect=False,
+                                           retries=0))
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    vehicle.settimeout(1.0)
+    vehicle.connect(("127.0.0.1", port))
+    try:
+        yield wire, vehicle
+    finally:
+        vehicle.close()
+        wire.close()
+
+
+def test_codec_pack_advances_the_sequence_and_wraps():
+    codec = Codec()
+    seqs = [parse_one(codec.pack(mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)))
+            .get_header().seq for _ in range(258)]
+    assert seqs[:3] == [0, 1, 2] and seqs[255:] == [255, 0, 1]
+
+
+def test_codec_parses_each_datagram_on_its_own():
+    """A datagram cut inside a frame cannot swallow the start of the next datagram: its
+    bytes come back alone, and the next datagram's frame parses intact."""
+    a, b = _vehicle_bytes(2)
+    codec = Codec()
+    assert codec.parse(a[:9], datagram=True) == []
+    got = codec.parse(b, datagram=True)
+    assert got[0] == a[:9] and [m.get_type() for m in got[1:]] == ["HEARTBEAT"]
+    stream = Codec()  # the same bytes on a stream are one run: the cut frame eats into b
+    stream.parse(a[:9], datagram=False)
+    assert "HEARTBEAT" not in [m.get_type() for m in stream.parse(b, datagram=False)
+                               if not isinstance(m, bytes)]
+
+
+def test_codec_signs_and_refuses_unsigned_frames():
+    ours, theirs = Codec(signing_key=KEY), Codec(1, 1, signing_key=KEY)
+    buf = ours.pack(mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+    assert is_signed(buf) and ours.signing_key_id == "630dcd29"
+    assert [m.get_type() for m in theirs.parse(buf, datagram=True)] == ["HEARTBEAT"]
+    unsigned = _vehicle_bytes(1)[0]
+    assert not is_signed(unsigned)
+    assert [m.get_type() for m in ours.parse(unsigned, datagram=True)] == ["BAD_DATA"]
+
+
+def test_parse_one_of_garbage_is_none():
+    assert parse_one(b"\xfd\x09garbage") is None and parse_one(b"") is None
+    assert parse_one(_vehicle_bytes(1)[0]).get_type() == "HEARTBEAT"
+
+
+def test_wire_reads_whole_datagrams_and_writes_back(udp):
+    wire, vehicle = udp
+    assert wire.datagrams and wire.waits
+    assert wire.read(0.05) == b""  # nothing sent yet: the timeout, not a hang
+    vehicle.send(b"one")
+    vehicle.send(b"two two")
+    assert [wire.read(1.0), wire.read(1.0)] == [b"one", b"two two"]
+    wire.write(b"back")  # udpin answers the address it last heard from
+    assert vehicle.recv(100) == b"back"
+
+
+def test_receiver_counts_frames_and_feeds_tap_then_subscribers(udp):
+    wire, vehicle = udp
+    order: list[str] = []
+    rx = Receiver(wire, Codec(), WALL, tap=lambda f: order.append(f"tap {f.index} {f.name}"))
+    got: list[MavFrame] = []
+    unsubscribe = rx.subscribe(lambda f: (order.append(f"sub {f.index}"), got.append(f)))
+    good = _vehicle_bytes(2)
+    vehicle.send(good[0] + good[1])
+    vehicle.send(b"\x00\x01junk")
+    items = rx.read(1.0) + rx.read(1.0)
+    rx.deliver(items, t_ns=123)
+    assert order == ["tap 0 HEARTBEAT", "sub 0", "tap 1 HEARTBEAT", "sub 1",
+                     "tap 2 BAD_DATA", "sub 2"]
+    assert [f.t_mono_ns for f in got] == [123] * 3 and got[1].seq == 1
+    assert (rx.rx_count, rx.bad_count, rx.last_rx_mono_ns) == (3, 1, 123)
+    unsubscribe()
+    vehicle.send(good[0])
+    rx.deliver(rx.read(1.0), t_ns=456)
+    assert len(got) == 3 and order[-1] == "tap 3 HEARTBEAT"
+
+
+def test_receiver_read_loop_delivers_until_stopped(udp):
+    wire, vehicle = udp
+    rx = Receiver(wire, Codec(), WALL)
+    seen = threading.Event()
+    rx.subscribe(lambda f: seen.set())
+    thread = threading.Thread(target=rx.read_loop, daemon=True)
+    thread.start()
+    vehicle.send(_vehicle_bytes(1)[0])
+    assert seen.wait(2.0) and rx.rx_count == 1 and rx.read_error is None
+    rx.stop.set()
+    thread.join(1.0)
+    assert not thread.is_alive()
+
+
+def test_sender_stamps_frames_and_keeps_control_messages_out_of_the_tap(udp):
+    wire, vehicle = udp
+    vehicle.send(b"hello")  # udpin learns where to send
+    assert wire.read(1.0) == b"hello"
+    tapped: list[MavFrame] = []
+    tx = Sender(wire, Codec(), WALL, tap=tapped.append)
+    before = time.monotonic_ns()
+    frame = tx.send(mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+    tx.send_control(mav2.MAVLink_command_long_message(1, 1, 31010, 0, 0, 0, 0, 0, 0, 0, 0))
+    raw = tx.send_raw(b"not mavlink")
+    assert frame.t_mono_ns >= before and (frame.direction, frame.index, frame.seq) == \
+        ("tx", 0, 0)
+    assert (raw.index, raw.name, raw.crc_ok, raw.raw) == (1, "BAD_DATA", False, b"not mavlink")
+    assert tapped == [frame, raw] and tx.tx_count == 2
+    sent = [vehicle.recv(300) for _ in range(3)]
+    assert sent[0] == frame.raw and sent[2] == b"not mavlink"
+    control = parse_one(sent[1])
+    assert control.get_type() == "COMMAND_LONG" and control.get_header().seq == 1
