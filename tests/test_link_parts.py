@@ -1,6 +1,6 @@
 """The Link's parts on their own: Codec (pack, parse, sign), Wire (bytes over a real UDP
-socket), Receiver and Sender (frames, counters, tap and subscribers). Each test runs on
-127.0.0.1 in well under a second and needs no vehicle."""
+socket), Receiver and Sender (frames, counters, tap and subscribers), and the lockstep Pump
+on them. Each test runs on 127.0.0.1 in well under a second and needs no SITL."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import socket
 import threading
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 from pymavlink import mavutil
@@ -16,9 +17,11 @@ from pymavlink.dialects.v20 import common as mav2
 from ras_mav.clock import WALL
 from ras_mav.link.codec import Codec, parse_one
 from ras_mav.link.frame import MavFrame, is_signed
+from ras_mav.link.lockstep import LOCKSTEP_CMD, Pump
 from ras_mav.link.receive import Receiver
 from ras_mav.link.send import Sender
 from ras_mav.link.wire import Wire
+from ras_mav.lockstep import LockstepClock
 from ras_mav.sitl_process import free_udp_port
 
 KEY = bytes(range(32))
@@ -151,3 +154,54 @@ def test_sender_stamps_frames_and_keeps_control_messages_out_of_the_tap(udp):
     assert sent[0] == frame.raw and sent[2] == b"not mavlink"
     control = parse_one(sent[1])
     assert control.get_type() == "COMMAND_LONG" and control.get_header().seq == 1
+
+
+def test_lockstep_pump_delivers_each_frame_at_its_end_and_keeps_its_clock_to_itself(udp):
+    """A hand-written lockstep vehicle answers each grant with a HEARTBEAT and its step
+    marker; the pump (on the Receiver's and Sender's public parts) delivers the heartbeats
+    stamped with their frame's end and keeps grants and markers out of the tap."""
+    wire, vehicle = udp
+    vehicle.settimeout(0.05)
+    clock = LockstepClock()
+    codec, tapped = Codec(), []
+    rx, tx = Receiver(wire, codec, clock, tapped.append), Sender(wire, codec, clock, tapped.append)
+    done = threading.Event()
+    vm = mav2.MAVLink(None, 1, 1)
+
+    def send(msg: Any) -> None:
+        vehicle.send(bytes(msg.pack(vm)))
+        vm.seq += 1
+
+    def lockstep_vehicle() -> None:
+        send(vm.heartbeat_encode(2, 12, 0, 0, 0))  # heard: the pump probes with a grant to 0
+        while not done.is_set():
+            try:
+                data = vehicle.recv(300)
+            except TimeoutError:
+                continue
+            for m in vm.parse_buffer(data) or []:
+                if m.get_type() == "COMMAND_LONG" and m.command == LOCKSTEP_CMD:
+                    send(vm.heartbeat_encode(2, 12, 0, 0, 0))
+                    send(vm.command_ack_encode(LOCKSTEP_CMD, 0, 0, int(m.param1), 255, 190))
+
+    threads = [threading.Thread(target=f, daemon=True)
+               for f in (lockstep_vehicle, Pump(rx, tx, clock).run)]
+    for t in threads:
+        t.start()
+    guard = threading.Timer(10.0, clock.close)  # a broken pump fails the test, never hangs it
+    guard.start()
+    try:
+        clock.sleep(0.1)  # this thread takes part: vehicle time moves only frame by frame
+        assert not clock.closed and clock.state == "lockstep" and clock.frames >= 5
+    finally:
+        guard.cancel()
+        rx.stop.set()
+        clock.close()
+        done.set()
+        for t in threads:
+            t.join(2.0)
+    assert {f.name for f in tapped} == {"HEARTBEAT"} and {f.direction for f in tapped} == {"rx"}
+    times_ms = [f.t_mono_ns / 1e6 for f in tapped]
+    assert times_ms == sorted(times_ms) and {t % clock.frame_ms for t in times_ms} == {0}
+    assert times_ms[:2] == [0, 0] and times_ms[2] == clock.frame_ms
+    assert rx.rx_count == len(tapped) and tx.tx_count == 0

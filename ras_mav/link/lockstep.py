@@ -136,7 +136,7 @@ class Pump:
             if heard and time.monotonic() - last_probe >= RESEND_WALL_S:
                 self._grant(0)
                 last_probe = time.monotonic()
-            for item in self._read(0.05):
+            for item in self.rx.read(0.05):
                 heard = True
                 items.append(item)
                 if isinstance(item, bytes) or not _marker(item):
@@ -160,7 +160,7 @@ class Pump:
         start = last = time.monotonic()
         stop, now_ms = self.rx.stop, self.clock.now_ms
         while not stop.is_set():
-            for item in self._read(RESEND_WALL_S):
+            for item in self.rx.read(RESEND_WALL_S):
                 items.append(item)
                 if (not isinstance(item, bytes) and _marker(item)
                         and item.result == _RESULT_ACCEPTED and item.result_param2 > now_ms):
@@ -182,7 +182,7 @@ class Pump:
             end = time.monotonic() + clock.frame_ms / 1000.0
             items: list[Any] = []
             while not stop.is_set() and time.monotonic() < end:
-                items += self._read(max(0.0, end - time.monotonic()))
+                items += self.rx.read(max(0.0, end - time.monotonic()))
             clock.advance_to(clock.now_ms + clock.frame_ms)
             self._deliver(items)
 
@@ -191,10 +191,6 @@ class Pump:
         self.tx.send_control(self.tx.codec.mav.command_long_encode(
             sysid, compid, LOCKSTEP_CMD, self._confirmation % 256, float(until_ms),
             0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-
-    def _read(self, timeout_s: float) -> list[Any]:
-        """The parsed messages (and unparsed bytes) of the next datagram, [] if none."""
-        return self.rx.read(timeout_s)
 
     def _deliver(self, items: list[Any]) -> None:
         """The frame's datagrams to the flight, stamped with its end; markers stay here."""
