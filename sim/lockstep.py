@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import select
 import socket
+import struct
 import time
 from typing import TYPE_CHECKING
 
@@ -27,6 +28,32 @@ LOCKSTEP_CMD = mav2.MAV_CMD_USER_1  # 31010
 KEEPALIVE_WALL_S = 0.02  # marker resend while no grant comes (the ground's wait to start)
 IDLE_WALL_S = 0.2  # once granted: how often an idle loop looks at its periodic work
 MAX_GRANT_MS = 2**24  # param1 is a float32: whole milliseconds are exact up to here (4.6 h)
+# a grant alone in its datagram, unsigned, is read without pymavlink's generic parser: it
+# comes once per frame, and its parse was a good part of the SITL's work in lockstep
+_COMMAND_LONG = mav2.MAVLINK_MSG_ID_COMMAND_LONG
+_COMMAND_LONG_LEN = 33  # payload bytes (MAVLink 2 trims trailing zeros)
+_COMMAND_LONG_CRC_EXTRA = mav2.MAVLink_command_long_message.crc_extra
+_COMMAND_LONG_BODY = struct.Struct("<fffffffHBBB")
+_US = (0, 1)  # a grant's target system and component: ours (1/1) or broadcast
+
+
+def read_grant(data: bytes) -> tuple[float, int, int] | None:
+    """(until_ms, sender sysid, compid) if `data` is exactly one valid unsigned MAVLink 2
+    grant to us (length, CRC, command, target checked); None for anything else."""
+    n = len(data)
+    if n < 12 or data[0] != 0xFD or data[2] != 0 or n != 12 + data[1]:
+        return None
+    if data[7] | data[8] << 8 | data[9] << 16 != _COMMAND_LONG or data[1] > _COMMAND_LONG_LEN:
+        return None
+    crc = mav2.x25crc(data[1:n - 2])
+    crc.accumulate(bytes((_COMMAND_LONG_CRC_EXTRA,)))
+    if crc.crc != data[n - 2] | data[n - 1] << 8:
+        return None
+    until, *_, command, target_system, target_component, _confirmation = \
+        _COMMAND_LONG_BODY.unpack(data[10:n - 2].ljust(_COMMAND_LONG_LEN, b"\0"))
+    if command != LOCKSTEP_CMD or target_system not in _US or target_component not in _US:
+        return None
+    return until, data[5], data[6]
 
 
 def tick_ms(physics_hz: float) -> int:
@@ -77,7 +104,7 @@ class LockstepLoop:
             except (OSError, ValueError):
                 return
             if srv._sock in ready:
-                srv._drain()
+                srv._drain(self._datagram)
             with srv._lock:
                 srv._periodic()
             if not self.granted and time.monotonic() - self._last_marker_wall >= KEEPALIVE_WALL_S:
@@ -89,8 +116,25 @@ class LockstepLoop:
         except OSError:
             pass
 
-    def grant(self, until: float, sysid: int, compid: int, addr: tuple[str, int]) -> None:
-        """A grant to `until` ms from `addr` (rx, the server's lock held): step, then the
+    def _datagram(self, data: bytes, addr: tuple[str, int]) -> None:
+        """A received datagram (the server's lock held): a lone unsigned grant at once,
+        counted as the generic path counts it; anything else through the generic path."""
+        srv = self.srv
+        grant = read_grant(data) if srv.config.signing_key is None else None
+        if grant is None:
+            srv.rx.datagram(data, addr)
+            return
+        srv.count("rx_datagrams")
+        srv.count("rx_frames")
+        srv.learn_peer(addr)
+        self.grant_to(*grant, addr)
+
+    def grant(self, msg: mav2.MAVLink_command_long_message, addr: tuple[str, int]) -> None:
+        """A grant parsed by the generic path (rx, the server's lock held)."""
+        self.grant_to(msg.param1, msg.get_srcSystem(), msg.get_srcComponent(), addr)
+
+    def grant_to(self, until: float, sysid: int, compid: int, addr: tuple[str, int]) -> None:
+        """A grant to `until` ms from `addr` (the server's lock held): step, then the
         marker."""
         srv = self.srv
         self.granted = True

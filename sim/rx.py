@@ -6,7 +6,6 @@ Nothing received may crash the loop or move the vehicle unless it is a valid, ad
 
 from __future__ import annotations
 
-import struct
 import time
 from typing import TYPE_CHECKING
 
@@ -27,12 +26,6 @@ STATUSTEXT_PERIOD_S = 5.0
 # MAVLink FTP payload codes (mavlink.io/en/services/ftp.html; not in the dialect)
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
-# a lockstep grant, unsigned, alone in its datagram: read without the generic parser (it comes
-# once per frame, so its parse is a good part of the SITL's work in lockstep)
-_COMMAND_LONG = mav2.MAVLINK_MSG_ID_COMMAND_LONG
-_COMMAND_LONG_LEN = 33  # payload bytes (MAVLink 2 trims trailing zeros)
-_COMMAND_LONG_CRC_EXTRA = mav2.MAVLink_command_long_message.crc_extra
-_COMMAND_LONG_BODY = struct.Struct("<fffffffHBBB")
 
 
 class RxHandler:
@@ -87,8 +80,6 @@ class RxHandler:
     def datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         srv = self.srv
         srv.count("rx_datagrams")
-        if srv.lockstep is not None and self._verifier is None and self._grant(data, addr):
-            return
         self._reset_parser()
         try:
             msgs = self._mav.parse_buffer(data) or []
@@ -103,31 +94,6 @@ class RxHandler:
             except Exception:  # noqa: BLE001
                 srv.count("malformed")
                 self._reject_text("malformed")
-
-    def _grant(self, data: bytes, addr: tuple[str, int]) -> bool:
-        """A datagram that is exactly one valid unsigned lockstep grant to us: handled as the
-        generic path would (counters, peer, step); False for anything else (parsed as usual)."""
-        n = len(data)
-        if n < 12 or data[0] != 0xFD or data[2] != 0 or n != 12 + data[1]:
-            return False
-        if data[7] | data[8] << 8 | data[9] << 16 != _COMMAND_LONG or data[1] > _COMMAND_LONG_LEN:
-            return False
-        crc = mav2.x25crc(data[1:n - 2])
-        crc.accumulate(bytes((_COMMAND_LONG_CRC_EXTRA,)))
-        if crc.crc != data[n - 2] | data[n - 1] << 8:
-            return False
-        body = data[10:n - 2].ljust(_COMMAND_LONG_LEN, b"\0")
-        param1, *_, command, target_system, target_component, _conf = \
-            _COMMAND_LONG_BODY.unpack(body)
-        if command != LOCKSTEP_CMD or target_system not in (0, SYSID) \
-                or target_component not in (0, COMPID):
-            return False  # the generic path counts it
-        srv = self.srv
-        srv.count("rx_frames")
-        srv.learn_peer(addr)
-        assert srv.lockstep is not None
-        srv.lockstep.grant(param1, data[5], data[6], addr)
-        return True
 
     def _message(self, msg: mav2.MAVLink_message, addr: tuple[str, int]) -> None:
         srv = self.srv
@@ -189,8 +155,7 @@ class RxHandler:
         if not self._for_us(msg.target_system, msg.target_component):
             return
         if msg.command == LOCKSTEP_CMD and self.srv.lockstep is not None:
-            self.srv.lockstep.grant(msg.param1, msg.get_srcSystem(), msg.get_srcComponent(),
-                                    addr)
+            self.srv.lockstep.grant(msg, addr)
             return
         self.srv.count("commands")
         params = (

@@ -411,7 +411,7 @@ class SitlServer:
                 if msg is not None:
                     self.send(msg, dests=dests)
 
-    def _drain(self) -> None:
+    def _drain(self, handle: Callable[[bytes, tuple[str, int]], None] | None = None) -> None:
         with self._lock:
             for _ in range(MAX_DATAGRAMS_PER_WAKE):
                 try:
@@ -421,4 +421,4 @@ class SitlServer:
                 except OSError:
                     self.count("rx_errors")
                     return
-                self.rx.datagram(data, addr)
+                (handle or self.rx.datagram)(data, addr)

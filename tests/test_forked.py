@@ -26,7 +26,7 @@ def _raise(argv: list[str]) -> int:
     raise ValueError("boom")
 
 
-def _exit(argv: list[str]) -> int:
+def _exits_with(argv: list[str]) -> int:
     sys.exit(int(argv[0]))
 
 
@@ -43,7 +43,7 @@ def test_child_output_and_exit_codes():
     child = ForkedChild(_raise, [])
     assert child.wait(10) == 1
     assert child.stderr is not None and "ValueError: boom" in child.stderr.read()
-    assert ForkedChild(_exit, ["4"]).wait(10) == 4
+    assert ForkedChild(_exits_with, ["4"]).wait(10) == 4
 
 
 def test_child_has_its_own_process_group_and_ends_by_signal():

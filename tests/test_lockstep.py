@@ -95,9 +95,9 @@ def test_sitl_steps_only_when_granted():
 
 
 def test_sitl_grant_read_fast_is_checked_like_any_frame():
-    """A grant alone in its datagram skips the generic parser (sim/rx.py `_grant`), but a bad
-    CRC is still refused, a grant to another vehicle is not for us, and a grant sharing its
-    datagram with another frame still steps (through the generic parser)."""
+    """A grant alone in its datagram skips the generic parser (sim/lockstep.py `read_grant`),
+    but a bad CRC is still refused, a grant to another vehicle is not for us, and a grant
+    sharing its datagram with another frame still steps (through the generic parser)."""
     g = _Ground()
     with SitlServer(SitlConfig(listen_port=0, targets=[("127.0.0.1", g.port)],
                                lockstep=True)) as srv:
