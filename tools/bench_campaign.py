@@ -5,6 +5,7 @@ flight, peak memory per worker, and how the cost grows with the number of cases.
     python tools/bench_campaign.py                 # Markdown table
     python tools/bench_campaign.py --quick --json  # fewer cases
     python tools/bench_campaign.py --fly-only      # the fly rows only
+    python tools/bench_campaign.py --plan-only --grid 50 --repeat 3   # plan rows, 2,500 cases
     python tools/bench_campaign.py --fly-only --flights 16 --repeat 3
 
 Each run is `ras-mav campaign` as a user runs it (a subprocess); its own summary gives the
@@ -174,11 +175,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement (median)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--fly-only", action="store_true", help="only the fly rows")
+    ap.add_argument("--plan-only", action="store_true", help="only the plan rows")
+    ap.add_argument("--grid", type=int, default=None,
+                    help="plan grid side (default 20, 12 with --quick): the 1- and 2-worker "
+                    "rows plan grid x grid starts, so a larger grid weighs start-up less")
     ap.add_argument("--flights", type=int, default=None,
                     help="fly cases per run (default 8, 4 with --quick)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="ras-mav-bench-campaign-"))
-    n_grid = 12 if args.quick else 20
+    n_grid = args.grid or (12 if args.quick else 20)
     flights = args.flights or (4 if args.quick else 8)
     grid = _spec(tmp, "grid", f"[campaign.starts]\ngrid = [{n_grid}, {n_grid}]\n")
     rows: list[dict] = []
@@ -229,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
         per_case = [g["wall_s"] / g["cases"] for g in growth]
         ratios.update({f"time per case, {g['cases']} vs {growth[0]['cases']} cases":
                        t / per_case[0] for g, t in zip(growth, per_case, strict=True)})
-    ratios.update(_fly_rows(tmp, flights, measure))
+    if not args.plan_only:
+        ratios.update(_fly_rows(tmp, flights, measure))
     if args.json:
         print(json.dumps({"rows": rows, "ratios": ratios}, indent=1))
         return 0
