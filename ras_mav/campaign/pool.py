@@ -1,12 +1,16 @@
-"""The local pool: N worker processes of our own, one case in flight per worker.
+"""The local pool: N worker processes of our own, up to IN_FLIGHT cases sent to each.
 
 Why not concurrent.futures: a SIGKILLed worker there breaks the whole executor and loses
 which case it held. Here the parent sends each case to one worker over its own pipe and
-watches the worker's process sentinel, so a death is tied to its case: that case goes back
-to the front of the queue for a fresh worker, and a case that has killed two workers is
-recorded as status "worker_died". Workers come from a forkserver (cheap, and never forked
-from a parent that holds the Parquet writer's threads) and ignore SIGINT: Ctrl-C is the
-parent's to handle, which stops them with SIGTERM (their `finally` blocks stop any SITL).
+watches the worker's process sentinel, so a death is tied to its case: a worker runs its
+cases in the order sent and answers each with its row, so the oldest unanswered one is the
+case it died in. That case goes back to the front of the queue for a fresh worker (the
+others it held go back unharmed), and a case that has killed two workers is recorded as
+status "worker_died". In plan mode a second case waits in the worker's pipe, so that the
+worker never waits for the parent between cases (a plan case is a few milliseconds).
+Workers come from a forkserver (cheap, and never forked from a parent that holds the Parquet
+writer's threads) and ignore SIGINT: Ctrl-C is the parent's to handle, which stops them with
+SIGTERM (their `finally` blocks stop any SITL).
 """
 
 from __future__ import annotations
@@ -16,13 +20,21 @@ import os
 import signal
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from ras_mav.campaign.cases import Case
 
 MAX_DEATHS = 2  # a case that kills this many workers is recorded as worker_died
+# cases sent to a worker ahead of its rows: a plan case takes milliseconds (the worker should
+# not wait for the parent), a flight seconds (one at a time balances the last ones best)
+IN_FLIGHT = {"plan": 2, "fly": 1}
+# what a fly case imports on its first flight: the SITL it forks (ras_mav/forked.py), the
+# flight stack, the recorder and the analysis (about 0.2 CPU s per worker)
+FLY_PRELOAD = ("sim.cli", "ras_mav.campaign.flycase", "ras_mav.executive", "ras_mav.relay",
+               "ras_mav.link.transport", "ras_mav.record", "ras_mav.record.reader",
+               "ras_mav.analyze.report")
 Row = dict[str, Any]
 
 
@@ -53,7 +65,7 @@ def _worker_main(conn: Connection, out_dir: str) -> None:
 class _Worker:
     proc: Any  # multiprocessing Process
     conn: Connection
-    case: Case | None = None
+    cases: deque[Case] = field(default_factory=deque)  # sent, no row yet (oldest first)
 
 
 class LocalPool:
@@ -63,7 +75,6 @@ class LocalPool:
         self.out_dir = out_dir
         self.on_death = on_death or (lambda case: None)
         self.ctx = mp.get_context("forkserver")
-        self.ctx.set_forkserver_preload(["ras_mav.campaign.execute"])
         self.deaths = 0  # workers lost, over the whole run
 
     def _spawn(self) -> _Worker:
@@ -78,14 +89,25 @@ class LocalPool:
         """Run every case; on_row gets each row once (in completion order)."""
         queue: deque[Case] = deque(cases)
         died: dict[str, int] = {}
+        fly = any(c.mode == "fly" for c in cases)
+        # imported once, in the forkserver (it starts with the first worker), not per worker
+        self.ctx.set_forkserver_preload(["ras_mav.campaign.execute",
+                                         *(FLY_PRELOAD if fly else ())])
         workers = [self._spawn() for _ in range(min(self.n, len(cases)))]
+        depth = IN_FLIGHT["fly" if fly else "plan"]
         try:
-            while queue or any(w.case is not None for w in workers):
-                for w in workers:
-                    if w.case is None and queue:
-                        w.case = queue.popleft()
-                        w.conn.send(w.case)
-                busy = [w for w in workers if w.case is not None]
+            while queue or any(w.cases for w in workers):
+                for i, w in enumerate(workers):
+                    while len(w.cases) < depth and queue:
+                        if not self._send(w, queue[0]):
+                            if not w.cases:  # gone between cases: nothing lost, replace it
+                                w.proc.join(5.0)
+                                w.conn.close()
+                                self.deaths += 1
+                                workers[i] = self._spawn()
+                            break
+                        w.cases.append(queue.popleft())
+                busy = [w for w in workers if w.cases]
                 ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], 0.5)
                 for w in busy:
                     if w.conn in ready or w.proc.sentinel in ready:
@@ -95,25 +117,35 @@ class LocalPool:
         finally:
             self._stop(workers)
 
+    @staticmethod
+    def _send(w: _Worker, case: Case) -> bool:
+        """Send a case; False if the worker is gone (its sentinel then tells the pool)."""
+        try:
+            w.conn.send(case)
+            return True
+        except OSError:
+            return False
+
     def _collect(self, w: _Worker, on_row: Callable[[Row], None], died: dict[str, int],
                  queue: deque[Case]) -> bool:
-        """Take a row from w (True), or handle its death (False: replace it)."""
-        case = w.case
-        assert case is not None
+        """Take w's rows (True), or handle its death (False: replace it)."""
         try:
-            if w.conn.poll():
+            while w.cases and w.conn.poll():
                 row = w.conn.recv()
-                row["attempts"] = died.get(case.case_id, 0) + 1
-                w.case = None
+                row["attempts"] = died.get(w.cases.popleft().case_id, 0) + 1
                 on_row(row)
-                return True
+            if w.proc.is_alive():
+                return True  # a sentinel race: nothing yet
         except (EOFError, OSError):
             pass
-        if w.proc.is_alive():
-            return True  # a sentinel race: nothing yet
         w.proc.join()
         w.conn.close()
         self.deaths += 1
+        if not w.cases:
+            return False  # it died between cases: nothing to retry
+        case = w.cases.popleft()  # the one it was running
+        queue.extendleft(reversed(w.cases))  # not started: back as they were
+        w.cases.clear()
         self.on_death(case)
         n = died[case.case_id] = died.get(case.case_id, 0) + 1
         if n >= MAX_DEATHS:
@@ -125,20 +157,20 @@ class LocalPool:
     def _stop(self, workers: list[_Worker]) -> None:
         for w in workers:
             try:
-                if w.case is None:
+                if not w.cases:
                     w.conn.send(None)
             except OSError:
                 pass
         for w in workers:
-            if w.case is not None and w.proc.is_alive():
+            if w.cases and w.proc.is_alive():
                 os.kill(w.proc.pid, signal.SIGTERM)
         for w in workers:
             w.proc.join(10.0)
             if w.proc.is_alive():
                 w.proc.kill()
                 w.proc.join(5.0)
-            if w.case is not None:
-                self.on_death(w.case)  # whatever it started (a SITL) ends with it
+            if w.cases:
+                self.on_death(w.cases[0])  # whatever it started (a SITL) ends with it
             w.conn.close()
 
 
