@@ -15,7 +15,6 @@ autopilot's hold. The flown track is judged last, by the one flown verdict.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -25,8 +24,7 @@ from ras_mav.flight.arming import refused as _refused
 from ras_mav.flight.conclusion import conclude
 from ras_mav.flight.feedforward import shaped
 from ras_mav.flight.follower import PathFollower
-from ras_mav.flight.replan import replan_config
-from ras_mav.flight.replanning import ReplanningStream
+from ras_mav.flight.replanning import stream_phase
 from ras_mav.flight.result import FlightResult
 from ras_mav.flight.topics import FlightTopics, progress_line
 from ras_mav.flight.transit_phase import planned_stream, replanned_if_drifted
@@ -140,14 +138,8 @@ class _Flight:
         setup.use_home(self.v, self.topics)
         self.limits, self.takeoff_alt_m = setup.limits_and_params(
             self.link, self.v, self.m, self.guard, self.failsafe_hold, self.topics)
-        self.budget = budget_for(self.m, self.limits.accel_max_mps2,
-                                 setup.autopilot_gains(self.link, self.v, self.m, self.topics))
-        if not self.budget.feasible:
-            raise Abort(f"preflight: cannot hold the spec: {self.budget.why}")
-        for line in self.budget.lines():
-            self.topics.say(line)
-        self.m = dataclasses.replace(self.m, flight=dataclasses.replace(  # the air's headroom
-            self.m.flight, headroom=self.budget.headroom))
+        self.budget, self.m = setup.flight_budget(self.link, self.v, self.m, self.limits,
+                                                  self.topics)
         self.transit, self.stream = planned_stream(self.m, self.plan,
                                                    self.v.state("preflight"), self.limits,
                                                    self.topics)
@@ -191,19 +183,9 @@ class _Flight:
                      track=True)
 
     def _stream(self) -> None:
-        stream = self._compiled()
         self._enter("stream")
-        if not self.budget.robust:
-            self.v.watch(lambda: self.off.wait_stream(0.0), stream.duration_s + 10.0,
-                         "stream", track=True)
-            return
-        cfg = replan_config(self.budget, self.limits.accel_max_mps2)
-        self.topics.say(cfg.describe())
-        flight = ReplanningStream(self.m, self.budget, self.limits, cfg, self.v, self.topics)
-        try:
-            flight.fly(stream, started=True)
-        finally:
-            self.stream = flight.flown or stream
+        stream_phase(self.m, self.budget, self.limits, self.v, self.topics, self._compiled(),
+                     lambda flown: setattr(self, "stream", flown))
 
     def _stay(self) -> None:
         self._enter("stay")

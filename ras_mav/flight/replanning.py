@@ -5,6 +5,8 @@ than "go" is logged on /plan/replan and said on /log."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ras_mav.flight.ending import descend_over
@@ -14,6 +16,7 @@ from ras_mav.flight.replan import (
     Splice,
     clearance_m,
     decide,
+    replan_config,
     safe_point,
     splice,
 )
@@ -149,3 +152,22 @@ class ReplanningStream:
                 f"{1000 * s.planning_time_s:.0f} ms, blend {s.blend_s:.1f} s"
                 if s is not None else f"replan: {action} at t {t_s:.2f} s: {reason}")
         self.topics.say(what, level)
+
+
+def stream_phase(m: Mission, budget: Budget, limits: VehicleLimits, v: Vehicle,
+                 topics: FlightTopics, stream: SetpointStream,
+                 flown: Callable[[SetpointStream], None]) -> None:
+    """The executive's stream phase on the started stream: watched to its end (robust flight
+    off), or with replanning; `flown` gets the stream as flown (with every splice), also
+    when an abort ends the phase."""
+    if not budget.robust:
+        v.watch(lambda: v.off.wait_stream(0.0), stream.duration_s + 10.0, "stream",
+                track=True)
+        return
+    cfg = replan_config(budget, limits.accel_max_mps2)
+    topics.say(cfg.describe())
+    flight = ReplanningStream(m, budget, limits, cfg, v, topics)
+    try:
+        flight.fly(stream, started=True)
+    finally:
+        flown(flight.flown or stream)

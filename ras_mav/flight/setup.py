@@ -8,11 +8,12 @@ from dataclasses import replace
 from ras_mav.flight import preflight
 from ras_mav.flight.topics import FlightTopics
 from ras_mav.flight.vehicle import Vehicle
+from ras_mav.flight.watchdog import Abort
 from ras_mav.link import _protocol as protocol
 from ras_mav.link.params import Params
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
-from ras_mav.planning.robust import PX4_CASCADE, ground_correction
+from ras_mav.planning.robust import PX4_CASCADE, Budget, budget_for, ground_correction
 from ras_mav.record import schemas
 from ras_mav.robust import AutopilotGains, closed_loop, loop_for
 from ras_mav.setpoints import VehicleLimits
@@ -87,3 +88,15 @@ def autopilot_gains(link: Link, v: Vehicle, m: Mission,
         return d
     topics.say(line)
     return gains
+
+
+def flight_budget(link: Link, v: Vehicle, m: Mission, limits: VehicleLimits,
+                  topics: FlightTopics) -> tuple[Budget, Mission]:
+    """The declared air's budget for this vehicle's limits and loop (said on /log), and the
+    mission with the budget's headroom; Abort when the air leaves nothing to plan with."""
+    budget = budget_for(m, limits.accel_max_mps2, autopilot_gains(link, v, m, topics))
+    if not budget.feasible:
+        raise Abort(f"preflight: cannot hold the spec: {budget.why}")
+    for line in budget.lines():
+        topics.say(line)
+    return budget, replace(m, flight=replace(m.flight, headroom=budget.headroom))
