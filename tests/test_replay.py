@@ -17,7 +17,9 @@ def flight(tmp_path_factory):
     d = tmp_path_factory.mktemp("replay")
     mission = ROOT / "missions" / "paper.toml"  # plans with its own 0.1 margin
     log = d / "orig.mcap"
-    r = run_cli("fly", str(mission), "--sitl", "--speed", "10", "--log", str(log), timeout=90)
+    # speed 5, not 10: at 10 the ground streams at 500 Hz of wall time, which a loaded CI
+    # machine cannot always hold (setpoints skipped, the flight aborted)
+    r = run_cli("fly", str(mission), "--sitl", "--speed", "5", "--log", str(log), timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     return log
 

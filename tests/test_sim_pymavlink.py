@@ -118,13 +118,17 @@ def test_param_list_and_set_change_vehicle_limits():
 
 
 def test_time_boot_ms_follows_vehicle_clock():
-    with sitl_with_gcs(speed=5.0) as (srv, link):
-        a = recv(link, "LOCAL_POSITION_NED", 2)
-        t0 = time.monotonic()
-        time.sleep(0.4)
+    def fresh():
+        """The next LOCAL_POSITION_NED sent after now (what queued up before is stale: a
+        stale first sample made the ratio read 6.8 on a loaded machine)."""
         while link.recv_match(blocking=False) is not None:
-            pass  # drop what queued up while sleeping
-        b = recv(link, "LOCAL_POSITION_NED", 2)
-        wall = time.monotonic() - t0
+            pass
+        return recv(link, "LOCAL_POSITION_NED", 2), time.monotonic()
+
+    with sitl_with_gcs(speed=5.0) as (srv, link):
+        a, t0 = fresh()
+        time.sleep(1.0)
+        b, t1 = fresh()
+        wall = t1 - t0
         ratio = (b.time_boot_ms - a.time_boot_ms) / 1000.0 / wall
         assert 3.5 < ratio < 6.0
