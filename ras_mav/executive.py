@@ -72,8 +72,7 @@ class _Flight:
                  heartbeat_timeout_s: float, target_system: int | None = None) -> None:
         self.m, self.plan, self.link = mission, plan, link
         self.hold_at_end = hold or not mission.flight.land
-        self.hb_timeout = heartbeat_timeout_s
-        self.progress = progress or (lambda line: None)
+        self.hb_timeout, self.progress = heartbeat_timeout_s, progress or (lambda line: None)
         self.topics = FlightTopics(rec, link.clock, self.progress)
         self.v = Vehicle(link, self.topics, speed, mission.flight.track_error_max_m,
                          tick=self._tick, target_system=target_system)
@@ -140,9 +139,8 @@ class _Flight:
             self.link, self.v, self.m, self.guard, self.failsafe_hold, self.topics)
         self.budget, self.m = setup.flight_budget(self.link, self.v, self.m, self.limits,
                                                   self.topics)
-        self.transit, self.stream = planned_stream(self.m, self.plan,
-                                                   self.v.state("preflight"), self.limits,
-                                                   self.topics)
+        self.transit, self.stream = planned_stream(
+            self.m, self.plan, self.v.state("preflight"), self.limits, self.topics)
 
     def _arm(self) -> None:
         arming.arm(self.v, self.topics, self._enter)

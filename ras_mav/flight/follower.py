@@ -34,17 +34,16 @@ class FollowerGains:
 class PathFollower:
     """PI on the horizontal error from the measured position to the planned path."""
 
-    def __init__(self, stream: SetpointStream, gains: FollowerGains = FollowerGains()) -> None:
+    def __init__(self, stream: SetpointStream, gains: FollowerGains = FollowerGains(),
+                 integral: np.ndarray | None = None, last_t_s: float | None = None) -> None:
         self.stream, self.gains = stream, gains
-        self._integral = np.zeros(3)
-        self._last_t_s: float | None = None
+        self._integral = np.zeros(3) if integral is None else np.array(integral, float)
+        self._last_t_s = last_t_s
 
     def carried_to(self, stream: SetpointStream) -> PathFollower:
         """A follower on `stream` (a splice of this one's) that keeps this one's integral, so
         that the correction stays continuous across the splice."""
-        new = PathFollower(stream, self.gains)
-        new._integral, new._last_t_s = self._integral.copy(), self._last_t_s
-        return new
+        return PathFollower(stream, self.gains, self._integral, self._last_t_s)
 
     def planned_at(self, t_stream_s: float) -> np.ndarray:
         """The planned position (3,) at stream time t, linear between setpoints."""

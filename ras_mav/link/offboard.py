@@ -47,6 +47,22 @@ Feedback = Callable[[float, np.ndarray], np.ndarray]  # (stream t_s, planned pos
 AccelFeedback = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
+@dataclass(frozen=True)
+class _Job:
+    """The stream being sent: from setpoint start_k on, setpoint k at t0_s + t_s[k]."""
+
+    stream: SetpointStream
+    t0_s: float
+    phase: str
+    feedback: Feedback | None
+    start_k: int
+
+
+def _with_accel_feedback(f: AccelFeedback | None, pos: np.ndarray, vel: np.ndarray,
+                         acc: np.ndarray) -> np.ndarray:
+    return acc if f is None else acc + f(pos, vel)
+
+
 def _boot_ms(clock: VehicleClock) -> int:
     """The vehicle's time in ms for time_boot_ms (0 while its clock is not known yet)."""
     try:
@@ -75,11 +91,7 @@ class Offboard:
         self._lock = threading.Lock()
         self._hold = np.zeros(3)
         self._hold_phase = "hold"
-        self._stream: SetpointStream | None = None
-        self._stream_t0_s = 0.0
-        self._stream_phase = "stream"
-        self._start_k = 0
-        self._feedback: Feedback | None = None
+        self._job: _Job | None = None
         self.accel_feedback: AccelFeedback | None = None  # on stream and hold setpoints
         self._stream_done = threading.Event()
         self._stop = threading.Event()
@@ -97,7 +109,7 @@ class Offboard:
         with self._lock:
             self._hold = np.asarray(pos_ned_m, float).copy()
             self._hold_phase = phase
-            self._stream = None
+            self._job = None
 
     def prime(self, pos_ned_m: np.ndarray, min_s: float = 1.0) -> None:
         """Start sending (hold at pos) and wait until at least min_s of wall time passed."""
@@ -130,11 +142,7 @@ class Offboard:
         """Begin streaming at vehicle time t0 (returns at once; see wait_stream), from
         setpoint start_index on (a splice: the earlier ones were sent as the old stream's)."""
         with self._lock:
-            self._start_k = start_index
-            self._stream = stream
-            self._stream_t0_s = t0_vehicle_s
-            self._stream_phase = phase
-            self._feedback = feedback
+            self._job = _Job(stream, t0_vehicle_s, phase, feedback, start_index)
             self._stream_done.clear()
 
     def wait_stream(self, timeout_s: float) -> bool:
@@ -166,35 +174,29 @@ class Offboard:
             self.on_sent(sent)
         return sent
 
-    def _accel(self, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> np.ndarray:
-        f = self.accel_feedback
-        return acc if f is None else acc + f(pos, vel)
-
     # -- sender thread -------------------------------------------------------------------
     def _run(self) -> None:
         zero = np.zeros(3)
         ground = self.ground
         next_hold = ground.monotonic_s()
         k = 0
-        current: SetpointStream | None = None
+        current: _Job | None = None
         while not self._stop.is_set():
             with self._lock:
-                s, t0, feedback, phase = (self._stream, self._stream_t0_s, self._feedback,
-                                          self._stream_phase)
-                start_k = self._start_k
-                hold, hold_phase = self._hold, self._hold_phase
-            if s is not current:
-                current, k = s, start_k
-            if s is None:
+                job, hold, hold_phase = self._job, self._hold, self._hold_phase
+            if job is not current:
+                current, k = job, (job.start_k if job is not None else 0)
+            if job is None:
                 now = ground.monotonic_s()
                 if now < next_hold:
                     ground.sleep(min(next_hold - now, schedule.POLL_S))
                     continue
-                acc = self._accel(hold, zero, zero)
+                acc = _with_accel_feedback(self.accel_feedback, hold, zero, zero)
                 self.send_setpoint(-1, hold_phase, 0.0, hold, zero, acc, zero, DEFAULT_TYPE_MASK)
                 next_hold = now + 1.0 / (self.resend_hz * self.clock.rate)
                 continue
-            step = schedule.next_step(self.clock.mono_at(t0 + s.t_s[k]), ground.monotonic_s(),
+            s, feedback = job.stream, job.feedback
+            step = schedule.next_step(self.clock.mono_at(job.t0_s + s.t_s[k]), ground.monotonic_s(),
                                       self.clock.rate, 1.0 / s.rate_hz, k == len(s) - 1)
             if step.action is schedule.Action.WAIT:
                 ground.sleep(step.sleep_s)
@@ -206,20 +208,21 @@ class Offboard:
                 continue
             pos = s.pos_ned_m[k]
             fb = feedback(float(s.t_s[k]), pos) if feedback is not None else zero
-            ph = phase if s.t_s[k] >= 0 else TRANSIT_PHASE  # before the plan's start
-            acc = self._accel(pos, s.vel_ned_mps[k], s.acc_ned_mps2[k])
+            ph = job.phase if s.t_s[k] >= 0 else TRANSIT_PHASE  # before the plan's start
+            acc = _with_accel_feedback(self.accel_feedback, pos, s.vel_ned_mps[k],
+                                       s.acc_ned_mps2[k])
             self.send_setpoint(k, ph, float(s.t_s[k]), pos, s.vel_ned_mps[k], acc, fb,
                                s.type_mask)
             k += 1
             if k >= len(s):
                 with self._lock:
-                    if self._stream is s:
+                    if self._job is job:
                         # the plan's last point, without the follower's last correction:
                         # the autopilot's own position loop holds it (PX4's has an
                         # integrator; a correction frozen there offset the hold by 5 cm
                         # on the PX4-like SITL and failed the stay)
                         self._hold = s.pos_ned_m[-1].copy()
                         self._hold_phase = "stay"
-                        self._stream = None
+                        self._job = None
                 next_hold = ground.monotonic_s()
                 self._stream_done.set()
