@@ -74,3 +74,15 @@ def test_the_stay_segment_ends_at_rest_inside_the_target(paper_mission):
     assert np.all(np.abs(stay[:, [1, 3]]) <= 0.1 + 1e-9)
     assert np.all(np.abs(plan.states[-1, [1, 3]]) <= 1e-9)
     assert np.all((stay[:, 0] >= 4) & (stay[:, 0] <= 5) & (stay[:, 2] >= 4) & (stay[:, 2] <= 5))
+
+
+def test_a_settle_box_the_rrt_misses_falls_back_to_the_target_and_says_so(paper_mission):
+    """Seed 15 finds no rest in the 0.5 x 0.5 settle box in 10,000 iterations: the plan to
+    the target's edge is used (the settle point is a preference, like the margin)."""
+    r = solve_mission(paper_mission, planner="rrt-paper", seed=15)
+    assert r.status is PlanStatus.EXACT_SOLUTION, r.message
+    assert "settle point skipped (no node reached the target" in r.message
+    assert r.stats["settle_skipped"].startswith("no node reached")
+    assert verify(paper_mission.problem, r.plan).ok
+    deep = solve_mission(paper_mission, planner="rrt-paper", seed=5)
+    assert "settle_skipped" not in deep.stats

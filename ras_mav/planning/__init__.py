@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -37,7 +38,10 @@ def solve_mission(mission: Mission, planner: str | None = None,
     the mission's, else the planner's defaults); `x0` (4,) overrides the mission's start.
     With `[flight] robust` (the default) the planner keeps the declared air's clearance
     margin and ends at rest mission.settle_margin inside the target (planning/settle.py);
-    settle=False plans to the target's edge (the comparison `ras-mav plan` reports).
+    settle=False plans to the target's edge (the comparison `ras-mav plan` reports). The
+    settle point is a preference, like the margin: when the planner finds no plan to it
+    (the paper's RRT, whose goal-biased search finds a 0.5 x 0.5 rest box in 95 % of the
+    seeds), the plan to the target's edge is searched and used, and its message says so.
     """
     cfg = mission.planner
     name = planner or cfg.name
@@ -58,6 +62,15 @@ def solve_mission(mission: Mission, planner: str | None = None,
                          time_limit_s=cfg.time_limit_s)
     t0 = time.perf_counter()
     result = spec.solve(problem, params, np.random.default_rng(seed), stop)
+    if result.plan is None and problem.target is not real.target and result.status in (
+            PlanStatus.TIMEOUT, PlanStatus.FAILURE):
+        why = result.message
+        problem = replace(problem, target=real.target)  # the margin kept
+        result = spec.solve(problem, params, np.random.default_rng(seed), stop)
+        result.stats["settle_skipped"] = why
+        if result.plan is not None:
+            result.message += (f"; settle point skipped ({why}): plans to the target's "
+                               "edge")
     result.stats.setdefault("planning_time_s", time.perf_counter() - t0)
     if result.plan is not None:
         if problem.target is not real.target:
