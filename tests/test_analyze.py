@@ -20,6 +20,7 @@ from pymavlink import mavutil
 from ras_mav.analyze import export, report
 from ras_mav.analyze.session import axis_plan, record_flight
 from ras_mav.cli.main import main
+from ras_mav.flight.verdict import position_tolerance
 from ras_mav.mission import load_mission
 from ras_mav.record import open_flight
 from ras_mav.sitl_process import SitlOptions
@@ -97,8 +98,12 @@ def test_clipping_flight_fails_at_the_right_time(logs):
     t0 = rep.timing.t0_vehicle_s
     enter = next(float(row["t_s"]) for row in rows
                  if 1.0 <= float(row["e"]) <= 2.0 and 1.0 <= float(row["n"]) <= 2.0)
-    # the truth enters the box within one sample of the verdict (tau = 0.1 s)
-    assert enter - t0 - 0.1 - 0.03 <= fv["t_s"] <= enter - t0 + 0.03
+    # the truth enters the box within one sample of the verdict (tau = 0.1 s); the verdict
+    # errs on the safe side by the declared noise's tolerance (boxes inflated by it), so it
+    # may flag the entry up to that distance over the speed limit earlier
+    mission = load_mission(ROOT / "missions" / "paper.toml")
+    early_s = position_tolerance(mission) / mission.problem.dynamics.v_max
+    assert enter - t0 - 0.1 - 0.03 - early_s <= fv["t_s"] <= enter - t0 + 0.03
     assert abs(fv["x"][0] - 1.0) < 0.12 and abs(fv["x"][2] - 1.3) < 0.05
     box0 = out["spec"]["boxes"][0]
     assert box0["min_distance"] == 0.0 and 0.8 < box0["inside_s"] < 1.6
