@@ -305,11 +305,13 @@ def test_a_vehicle_that_stops_answering_ends_the_flight_as_link_lost(tmp_path, m
         rec = Recorder(tmp_path / "f.mcap", clock=clock).start()
         link = open_link(f"udpin:127.0.0.1:{port}", tap=rec.frame, clock=clock)
 
-        def kill_when_armed() -> None:
-            if sitl.wait_event("armed", 60.0) is not None:
+        def kill_in_offboard() -> None:
+            # in OFFBOARD, not at "armed": killed at arming, the ARM ACK may never come and
+            # the flight ends as "refused to arm: timeout" (seen on a loaded CI machine)
+            if sitl.wait_event("mode OFFBOARD", 60.0) is not None:
                 sitl.stop(signal.SIGKILL)
 
-        killer = threading.Thread(target=kill_when_armed, daemon=True)
+        killer = threading.Thread(target=kill_in_offboard, daemon=True)
         killer.start()
         try:
             wait_for_lock(link, 10.0)
