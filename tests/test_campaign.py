@@ -313,3 +313,61 @@ relay = ["down:delay_s=0.05"]
     assert not late.lockstep and late.clock == "wall x10"
     assert [c.clock for c in expand(off)] == ["wall x10", "wall x10"]
     assert direct.case_id != expand(off)[0].case_id and late.case_id == expand(off)[1].case_id
+
+
+def test_chunk_size_starts_at_one_and_follows_the_cases_wall_time():
+    from ras_mav.campaign.pool import CHUNK_MAX, CHUNK_S, ChunkSize
+
+    size = ChunkSize(workers=2)
+    assert size(10_000) == 1  # nothing measured yet
+    for _ in range(20):
+        size.add({"wall_s": 0.005})
+    assert size(10_000) == round(CHUNK_S / 0.005) and size(10_000) <= CHUNK_MAX
+    assert size(16) == 2  # a fair share of what is left: the last chunks stay small
+    slow = ChunkSize(workers=2)
+    slow.add({"wall_s": 3.0})  # a flight: one at a time
+    assert slow(10_000) == 1
+
+
+def test_a_death_inside_a_chunk_blames_only_the_case_it_died_in(tmp_path):
+    """Fast cases go in chunks; a slow case inside a chunk is killed twice. Every case has
+    exactly one row, the slow one is worker_died (attempts 2), and the fast cases of the
+    killed chunks, done or not when their worker died, are run again and not blamed."""
+    from ras_mav.campaign.pool import LocalPool
+
+    (tmp_path / "walled.toml").write_text(WALLED.format(limit=30.0))
+    fast = [[0.3 + 4.4 * i / 99, 0.0, 0.3 + 1.9 * j, 0.0] for j in range(2) for i in range(100)]
+    starts = fast[:150] + [[0.5, 0.0, 0.5, 0.0]] + fast[150:]
+    spec = write_spec(tmp_path, f"""
+[campaign]
+name = "chunks"
+missions = ["{(MISSIONS / 'paper.toml').as_posix()}", "walled.toml"]
+[campaign.starts]
+list = {starts}
+""")
+    cases = expand(load_spec(spec))
+    paper = [c for c in cases if c.mission == "paper"]
+    slow = next(c for c in cases if c.mission == "walled" and c.start == (0.5, 0.0, 0.5, 0.0))
+    cases = paper[:150] + [slow] + paper[150:]
+    rows: list[dict] = []
+    stalls = {"kills": 0}
+
+    def tick() -> None:  # rows stopped coming for 1 s: the worker is in the slow case
+        if stalls["kills"] < 2 and time.monotonic() - stalls.get("last", time.monotonic()) > 1.0:
+            (pid,) = pool_workers(os.getpid())
+            os.kill(pid, signal.SIGKILL)
+            stalls["kills"] += 1
+            stalls["last"] = time.monotonic()
+
+    def on_row(row: dict) -> None:
+        rows.append(row)
+        stalls["last"] = time.monotonic()
+
+    LocalPool(1, str(tmp_path)).run(cases, on_row, tick)
+    by_id = {r["case_id"]: r for r in rows}
+    assert len(rows) == len(by_id) == len(cases)  # none lost, none twice
+    assert by_id[slow.case_id]["status"] == "worker_died"
+    assert by_id[slow.case_id]["attempts"] == 2
+    others = [r for r in rows if r["case_id"] != slow.case_id]
+    assert {r["attempts"] for r in others} == {1}
+    assert {r["status"] for r in others} <= {"solved", "invalid"}

@@ -98,6 +98,8 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, backend: Backend, resume: bo
 
 def _keep_or_drop_log(out_dir: Path, row: dict[str, Any], keep: str) -> None:
     """Fly mode: DIR/logs/<case_id>/ stays for every case (all), failed ones (failed) or none."""
+    if row.get("mode") != "fly":
+        return  # plan rows have no logs (and a stat per row is the parent's time)
     case_dir = out_dir / "logs" / str(row["case_id"])
     if not case_dir.exists():
         return
