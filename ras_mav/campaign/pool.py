@@ -200,18 +200,18 @@ class LocalPool:
         w.proc.join()
         w.conn.close()
         self.deaths += 1
-        case = w.running()
-        unanswered = [c for chunk in w.chunks for _, c in chunk if c is not case]
+        blamed = w.running()
+        unanswered = [c for chunk in w.chunks for _, c in chunk if c is not blamed]
         w.chunks.clear()
         queue.extendleft(reversed(unanswered))  # their rows never came: back as they were
-        if case is None:
+        if blamed is None:
             return False  # it died between cases: nothing to blame
-        self.on_death(case)
-        n = died[case.case_id] = died.get(case.case_id, 0) + 1
+        self.on_death(blamed)
+        n = died[blamed.case_id] = died.get(blamed.case_id, 0) + 1
         if n >= MAX_DEATHS:
-            on_row(worker_died_row(case, n, w.proc.exitcode))
+            on_row(worker_died_row(blamed, n, w.proc.exitcode))
         else:
-            queue.appendleft(case)
+            queue.appendleft(blamed)
         return False
 
     def _stop(self, workers: list[_Worker]) -> None:
