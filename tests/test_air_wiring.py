@@ -91,6 +91,20 @@ def test_settle_margin_on_a_small_target():
     assert off.settle_margin == 0.0
 
 
+@pytest.mark.parametrize("x", [3.99998671998778, 3.999851755698166])
+def test_a_start_just_outside_the_target_does_not_pass_through_it_and_leave(x):
+    """Two starts of the 10,000-case campaign, at rest a hair outside the target's edge: the
+    plan to the settle point was in Xt after one step (slower than v_tol) and then left it by
+    speed, which the verifier's stay refuses. The target's edge is used, and said."""
+    m = load_mission(MISSIONS / "paper.toml")
+    x0 = np.array([x, 0.0, 4.87, 0.0])
+    r = solve_mission(m, x0=x0)
+    assert r.plan is not None and verify(m.problem.with_start(x0), r.plan).ok
+    assert "settle point skipped (its path is in the target set at step 1" in r.message
+    deep = solve_mission(m, x0=np.array([3.98, 0.0, 4.5, 0.0]))  # entering fast: settles deep
+    assert "settle_skipped" not in deep.stats and settle_depth(m.problem, deep.plan) > 0.2
+
+
 def test_plan_prints_what_it_used(tmp_path):
     r = run_cli("plan", str(MISSIONS / "paper.toml"), "--planner", "route-lp", "--no-figures",
                 "--out", str(tmp_path))

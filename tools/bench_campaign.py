@@ -143,6 +143,45 @@ class Cluster:
                 p.wait(5)
 
 
+_CEILING = """
+import json, multiprocessing as mp, sys, time
+from ras_mav.campaign import expand, load_spec
+from ras_mav.campaign.execute import run_case
+
+def part(cases, q):
+    t0, c0 = time.perf_counter(), time.process_time()
+    for c in cases:
+        run_case(c)
+    q.put((time.perf_counter() - t0, time.process_time() - c0))
+
+cases, n = expand(load_spec(sys.argv[1])), int(sys.argv[2])
+for c in cases[:20]:  # imports and first-case costs, as a pool worker's first rows pay them
+    run_case(c)
+ctx, t0 = mp.get_context("fork"), time.perf_counter()
+q = ctx.Queue()
+procs = [ctx.Process(target=part, args=(cases[i::n], q)) for i in range(n)]
+for p in procs:
+    p.start()
+out = [q.get() for _ in procs]
+for p in procs:
+    p.join()
+print(json.dumps({"cases": len(cases), "wall_s": time.perf_counter() - t0,
+                  "cpu_s": sum(c for _, c in out)}))
+"""
+
+
+def ceiling(spec: Path, n: int) -> dict:
+    """The machine's own rate on these cases: n processes forked after a warm-up, each
+    running its share of the cases with no pool, no IPC and no results (what a pool of n
+    could reach at best on this machine, now)."""
+    load0 = os.getloadavg()[0]
+    out = subprocess.run([sys.executable, "-c", _CEILING, str(spec), str(n)], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout
+    r = json.loads(out)
+    r["load"] = (load0, os.getloadavg()[0])
+    return r
+
+
 def median_of(n: int, fn) -> dict:
     runs = [fn(i) for i in range(n)]
     runs.sort(key=lambda r: r["wall_s"])
@@ -211,10 +250,25 @@ def main(argv: list[str] | None = None) -> int:
               f"{s['load'][1]:.1f})", file=sys.stderr)
         return row
 
+    def ceiling_row(label: str, spec: Path, n: int) -> dict:
+        runs = sorted((ceiling(spec, n) for _ in range(args.repeat)), key=lambda r: r["wall_s"])
+        r = runs[len(runs) // 2]
+        rate = r["cases"] / r["wall_s"]
+        row = {"run": label, "cases": r["cases"], "wall_s": r["wall_s"], "rate": rate,
+               "steady": rate, "first_row_s": float("nan"), "unit": "cases/s",
+               "peak_worker_mb": float("nan"), "cpu_ms_per_case": 1e3 * r["cpu_s"] / r["cases"],
+               "passed": "-", "statuses": {}, "load": r["load"], "busy": 1.0,
+               "case_wall_ms": 1e3 * r["wall_s"] * n / r["cases"]}
+        rows.append(row)
+        print(f"{label}: {r['cases']} in {r['wall_s']:.1f} s = {rate:.1f} cases/s", file=sys.stderr)
+        return row
+
     ratios: dict[str, float] = {}
     per_case: list[float] = []
     if not args.fly_only:
+        c1 = ceiling_row("plan, 1 process, no pool (machine)", grid, 1)
         p1 = measure("plan, pool 1 worker", grid, "cases/s", "--workers", "1")
+        c2 = ceiling_row("plan, 2 processes, no pool (machine)", grid, 2)
         p2 = measure("plan, pool 2 workers", grid, "cases/s", "--workers", "2")
         cluster = Cluster()
         try:
@@ -227,7 +281,8 @@ def main(argv: list[str] | None = None) -> int:
             spec = _spec(tmp, f"random{n}", f"[campaign.starts]\nrandom = {n}\nseed = 1\n")
             growth.append(measure(f"plan, pool 2 workers, {n} random starts", spec,
                                   "cases/s", "--workers", "2"))
-        ratios.update({"pool 2 / 1 (plan)": p2["rate"] / p1["rate"],
+        ratios.update({"machine 2 / 1 (plan cases, no pool)": c2["rate"] / c1["rate"],
+                       "pool 2 / 1 (plan)": p2["rate"] / p1["rate"],
                        "pool 2 / 1 (plan, steady)": p2["steady"] / p1["steady"],
                        "Dask 2 / pool 2 (plan)": d2["rate"] / p2["rate"],
                        "Dask 2 / pool 2 (plan, steady)": d2["steady"] / p2["steady"]})

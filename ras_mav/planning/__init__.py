@@ -62,9 +62,8 @@ def solve_mission(mission: Mission, planner: str | None = None,
                          time_limit_s=cfg.time_limit_s)
     t0 = time.perf_counter()
     result = spec.solve(problem, params, np.random.default_rng(seed), stop)
-    if result.plan is None and problem.target is not real.target and result.status in (
-            PlanStatus.TIMEOUT, PlanStatus.FAILURE):
-        why = result.message
+    why = _settle_refused(result, problem, real)
+    if why is not None:
         problem = replace(problem, target=real.target)  # the margin kept
         result = spec.solve(problem, params, np.random.default_rng(seed), stop)
         result.stats["settle_skipped"] = why
@@ -81,3 +80,22 @@ def solve_mission(mission: Mission, planner: str | None = None,
         result.plan.mission = mission.name
         result.plan.planner = name
     return result
+
+
+def _settle_refused(result: PlanResult, problem: Problem, real: Problem) -> str | None:
+    """Why the plan to the settle point is not used (None: it is, or there was none to try):
+    none was found, or its path passes through the target set Xt on its way in and leaves it
+    by speed (a start a few millimetres outside the target, at rest: its first step is in
+    Xt, slower than v_tol, and the verifier's stay starts there)."""
+    if problem.target is real.target:
+        return None
+    if result.plan is None:
+        return result.message if result.status in (PlanStatus.TIMEOUT,
+                                                    PlanStatus.FAILURE) else None
+    from ras_mav.planning.settle import leaves_after_entry
+
+    k = leaves_after_entry(real.target, result.plan.states)
+    if k is None:
+        return None
+    return (f"its path is in the target set at step {k} and leaves it, faster than "
+            f"v_tol = {real.target.v_tol:g}, on its way in")

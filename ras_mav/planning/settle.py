@@ -42,6 +42,16 @@ def first_in_target(target: Target, states: np.ndarray) -> int | None:
     return None
 
 
+def leaves_after_entry(target: Target, states: np.ndarray) -> int | None:
+    """The first sample of `states` (N+1, 4) in Xt when a later one is not in it, else None
+    (the verifier's stay, on the samples)."""
+    inside = [target.contains(x) for x in states]
+    if True not in inside:
+        return None
+    k = inside.index(True)
+    return k if not all(inside[k:]) else None
+
+
 def retag_reach(plan: Plan, problem: Problem) -> Plan:
     """`plan` with reach_index the first sample in the real target from which the plan stays
     in it (never later than the settle box's reach, since the settle box lies inside the
