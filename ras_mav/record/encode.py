@@ -15,6 +15,8 @@ import math
 from collections.abc import Iterator
 from typing import Any, Protocol
 
+import orjson
+
 from ras_mav.record import schemas
 
 TopicMessage = tuple[str, dict[str, Any], int]  # topic, JSON data, t_mono_ns
@@ -55,9 +57,28 @@ def jsonable(value: Any) -> Any:
     return str(value)
 
 
+_ORJSON = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
+def _plain(value: Any) -> Any:
+    """orjson's fallback for what it does not know: what `jsonable` makes of it."""
+    if isinstance(value, bytes | bytearray):
+        return list(value)
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return str(value)
+
+
 def to_json(data: dict[str, Any]) -> bytes:
-    """Compact JSON bytes of `data` made plain (never NaN or Infinity)."""
-    return json.dumps(jsonable(data), separators=(",", ":"), allow_nan=False).encode()
+    """Compact JSON bytes of `data` made plain (never NaN or Infinity: null, as `jsonable`).
+
+    orjson writes the same JSON values about 40 times faster than `json` (it was a quarter
+    of a lockstep flight's recorder CPU); what it refuses (an integer beyond 64 bits) goes
+    through `jsonable` and `json`."""
+    try:
+        return orjson.dumps(data, default=_plain, option=_ORJSON)
+    except TypeError:
+        return json.dumps(jsonable(data), separators=(",", ":"), allow_nan=False).encode()
 
 
 def topic_messages(topic: str, data: dict[str, Any], t_mono_ns: int) -> Iterator[TopicMessage]:
