@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 from collections import deque
+from itertools import islice
 
 from ras_mav.clock import WALL, Clock
 from ras_mav.errors import LinkError
@@ -28,6 +29,8 @@ class VehicleClock:
         self.ground = clock
         self._samples: deque[tuple[float, float]] = deque(maxlen=SAMPLES_KEPT)
         self._lock = threading.Lock()
+        self._added = 0  # samples added so far: the offset is cached until the next one
+        self._offset_at: tuple[int, float, float] | None = None  # (added, rate, offset)
 
     def add(self, mono_s: float, vehicle_s: float) -> None:
         """One sample: the vehicle's time vehicle_s was received at ground time mono_s."""
@@ -35,6 +38,7 @@ class VehicleClock:
             if self._samples and vehicle_s < self._samples[-1][1] - REBOOT_JUMP_S:
                 self._samples.clear()  # the vehicle rebooted
             self._samples.append((mono_s, vehicle_s))
+            self._added += 1
 
     @property
     def ready(self) -> bool:
@@ -51,12 +55,21 @@ class VehicleClock:
         return (v1 - v0) / (w1 - w0) if w1 - w0 > 0.5 else 1.0
 
     def offset(self) -> float:
+        """Cached per sample and rate: the offboard loop asks several times per setpoint."""
         rate = self.rate
         with self._lock:
-            recent = list(self._samples)[-OFFSET_SAMPLES:]
+            cached = self._offset_at
+            if cached is not None and cached[0] == self._added and cached[1] == rate:
+                return cached[2]
+            n = len(self._samples)
+            recent = list(islice(self._samples, max(0, n - OFFSET_SAMPLES), n))
+            added = self._added
         if not recent:
             raise LinkError("no vehicle time yet (no LOCAL_POSITION_NED received)")
-        return max(v - rate * w for w, v in recent)
+        offset = max(v - rate * w for w, v in recent)
+        with self._lock:
+            self._offset_at = (added, rate, offset)
+        return offset
 
     def vehicle_at(self, mono_s: float) -> float:
         """The vehicle's time (s) when the ground's monotonic clock reads mono_s."""
