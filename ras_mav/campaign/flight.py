@@ -64,6 +64,7 @@ class FlightOutcome:
     flight_time_s: float
     sitl_exit: int | None
     sitl_forked: bool = False  # the SITL was forked from this process (not exec'd)
+    mission_t0_vehicle_s: float | None = None  # vehicle time of the plan's start (stream t 0)
 
 
 def timeless(relay: tuple[str, ...] | list[str]) -> bool:
@@ -136,9 +137,10 @@ def fly(req: FlightRequest) -> FlightOutcome:
     if link_error:
         return FlightOutcome(2, False, False, link_error, 0.0, 0.0, sitl_exit, sitl.forked)
     code = 130 if result.interrupted else 0 if result.ok else 1
+    t0 = result.verdict.extra.get("t0_vehicle_s") if result.verdict is not None else None
     return FlightOutcome(code, bool(result.ok), bool(result.completed), result.reason,
                          float(result.max_track_error_m), float(result.flight_time_s), sitl_exit,
-                         sitl.forked)
+                         sitl.forked, None if t0 is None else float(t0))
 
 
 def _faults(items: tuple[str, ...], speed: float):

@@ -43,7 +43,7 @@ def fly_row(case: Case, mission: Mission, plan: Plan, out_dir: Path,
     work.mkdir(parents=True)
     req = request(case, mission, plan, work)
     out = fly(req)
-    truth = judge_truth(req.truth_csv, mission)
+    truth = judge_truth(req.truth_csv, mission, out.mission_t0_vehicle_s)
     row.update(flown_ok=out.ok, fly_exit=out.fly_exit, fly_reason=out.reason,
                max_tracking_error_m=out.max_tracking_error_m, flight_time_s=out.flight_time_s,
                truth_min_clearance_m=_finite(truth.min_clearance_m),

@@ -21,7 +21,8 @@ from ras_mav.mission import Mission
 class TruthSummary:
     rows: int
     min_clearance_m: float  # smallest distance of the true position to any unsafe box
-    reached: bool  # some true state in Xt: position in the target box, |v| <= v_tol per axis
+    reached: bool  # some true state in Xt (position in the target box, |v| <= v_tol per
+    #                axis) from the mission's start on
     stayed: bool  # reached, and every later true position in the target box up to the
     #               touchdown (the first row on the ground after the last one in the air)
     settle_depth_m: float  # depth inside the target box (< 0: outside) of the last true
@@ -49,7 +50,13 @@ def read_truth(path: Path) -> np.ndarray:
     return np.array(out, float).reshape(-1, 7)
 
 
-def judge_truth(path: Path, mission: Mission) -> TruthSummary:
+def judge_truth(path: Path, mission: Mission, from_vehicle_s: float | None = None
+                ) -> TruthSummary:
+    """The truth against the spec. Avoid covers every row; reach and stay are judged from
+    `from_vehicle_s` on (the plan's start, t = 0 of the mission, as the flown verdict judges
+    them; None: from the first row). Before it the vehicle takes off, hovers and flies to
+    the plan's start, and a start next to the target can drift through the target's corner
+    on the way, which is not the mission leaving the target."""
     truth = read_truth(path) if path.exists() else np.zeros((0, 7))
     if len(truth) == 0:
         return TruthSummary(0, math.nan, False, False, math.nan)
@@ -64,8 +71,10 @@ def judge_truth(path: Path, mission: Mission) -> TruthSummary:
     in_xt = in_box & (np.abs(vxy[:, 0]) <= v_tol) & (np.abs(vxy[:, 1]) <= v_tol)
     up = np.nonzero(truth[:, 6] < AIRBORNE_D_M)[0]
     end = min(int(up[-1]) + 2, len(truth)) if len(up) else len(truth)  # through touchdown
-    reached = bool(in_xt[:end].any())
-    stayed = reached and bool(in_box[int(np.argmax(in_xt[:end])):end].all())
+    begin = 0 if from_vehicle_s is None else int(np.searchsorted(truth[:, 0],
+                                                                 from_vehicle_s - 1e-9))
+    reached = bool(in_xt[begin:end].any())
+    stayed = reached and bool(in_box[begin + int(np.argmax(in_xt[begin:end])):end].all())
     x, y = xy[up[-1] if len(up) else -1]
     depth = min(x - tb.x_lo, tb.x_hi - x, y - tb.y_lo, tb.y_hi - y)
     return TruthSummary(len(truth), clear * m, reached, stayed, float(depth) * m)
