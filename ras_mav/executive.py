@@ -31,7 +31,7 @@ from ras_mav.flight.transit_phase import planned_stream, replanned_if_drifted
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.watchdog import Abort
 from ras_mav.link.heartbeat import GcsHeartbeat
-from ras_mav.link.telemetry import VehicleState
+from ras_mav.link.telemetry import Telemetry, VehicleState
 from ras_mav.link.transport import Link
 from ras_mav.mission import Mission
 from ras_mav.plan import Plan
@@ -148,8 +148,10 @@ class _Flight:
     def _takeoff(self) -> None:
         self._enter("takeoff")
         alt = self.takeoff_alt_m
-        r = self.v.confirmed(self.action.takeoff(alt), lambda t: t.state is not None
-                             and t.state.pos_ned_m[2] < -0.1, 3.0)
+        def climbing(t: Telemetry) -> bool:
+            return t.state is not None and t.state.pos_ned_m[2] < -0.1
+
+        r = self.v.confirmed(self.action.takeoff(alt, seen=climbing), climbing, 3.0)
         if not r.ok:
             raise _refused("to take off", r)
         self.v.watch(self.v.reached(_level_at(alt)), 40.0, "takeoff")

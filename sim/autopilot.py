@@ -144,6 +144,11 @@ class FlightController:
         if need is not None and self.mode.name != need:
             self._emit(f"takeoff denied: not in {need}", mav2.MAV_SEVERITY_WARNING)
             return MAV_RESULT_DENIED
+        if self.mode.behaviour == P.TAKEOFF:
+            # a climb in progress: idempotent, as MAVLink asks of commands that may be
+            # resent (mavlink.io, redundancy and de-duplication): a resend whose ACK was lost
+            # must not restart the climb from wherever the wind has pushed the vehicle
+            return MAV_RESULT_ACCEPTED
         target = self.auto.start_takeoff(height_m)
         if self.persona.takeoff_mode == self.persona.offboard_mode:
             self.setpoint = target  # ArduPilot: a position target in GUIDED

@@ -6,6 +6,7 @@ import math
 import struct
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -232,3 +233,55 @@ def test_temporarily_rejected_is_asked_again_then_reported():
             assert r.result == "TEMPORARILY_REJECTED" and len(arms) == TEMPORARY_TRIES
         finally:
             tel.close()
+
+
+def test_a_command_whose_effect_shows_is_not_resent():
+    """Its ACK was lost, not the command: a takeoff whose climb telemetry already shows is
+    not sent again (a vehicle that restarts the climb on each resend would hold wherever the
+    wind had pushed it). The peer is a vehicle that never answers, with pymavlink."""
+    import threading
+
+    from pymavlink import mavutil
+
+    from ras_mav.link.action import Action
+
+    port = free_udp_port()
+    with open_link(f"udpin:127.0.0.1:{port}") as link:
+        peer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                          source_component=1)
+        got: list[int] = []
+        stop = threading.Event()
+
+        def vehicle() -> None:  # heartbeats and a climbing position; COMMAND_LONG unanswered
+            t_ms = 0
+            while not stop.is_set():
+                peer.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_QUADROTOR,
+                                        mavutil.mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0)
+                peer.mav.local_position_ned_send(t_ms, 0.0, 0.0, -1.0, 0.0, 0.0, -0.5)
+                t_ms += 20
+                while (m := peer.recv_match(blocking=False)) is not None:
+                    if m.get_type() == "COMMAND_LONG":
+                        got.append(m.confirmation)
+                time.sleep(0.02)
+
+        th = threading.Thread(target=vehicle, daemon=True)
+        tel = Telemetry(link)
+        th.start()
+        try:
+            tel.wait_heartbeat(5.0)
+            assert tel.wait(lambda t: t.state is not None, 5.0)
+            action = Action(link, tel, timeout_s=0.3, retries=4)
+            r = action.takeoff(2.0, seen=lambda t: t.state is not None
+                               and t.state.pos_ned_m[2] < -0.1)
+            assert r.result == "ACCEPTED" and r.seen_only
+            time.sleep(0.1)
+            assert got == [0]  # sent once, not resent
+            got.clear()
+            assert action.takeoff(2.0).result == "TIMEOUT"  # without `seen`: every resend
+            time.sleep(0.1)
+            assert got == [0, 1, 2, 3]
+        finally:
+            stop.set()
+            th.join(2.0)
+            tel.close()
+            peer.close()

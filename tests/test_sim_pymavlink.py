@@ -132,3 +132,25 @@ def test_time_boot_ms_follows_vehicle_clock():
         wall = t1 - t0
         ratio = (b.time_boot_ms - a.time_boot_ms) / 1000.0 / wall
         assert 3.5 < ratio < 6.0
+
+
+def test_a_resent_takeoff_does_not_restart_the_climb():
+    """A resend during the climb (its first ACK lost) is ACCEPTED and keeps the climb's hold
+    point, as MAVLink asks of commands that may be resent. (Restarting it held the vehicle
+    wherever the wind had pushed it: over four resends, 0.5 m in moderate air, into a box
+    0.5 m away; the 228-flight campaign at 20 % loss.) A takeoff from a hover is a new climb,
+    as on PX4 (tests/test_sim_px4_fidelity.py)."""
+    from sim.disturbances import DisturbanceConfig
+
+    air = DisturbanceConfig(wind_ne_mps2=(0.0, 0.4))
+    with sitl_with_gcs(speed=4.0, disturbances=air) as (srv, link):
+        assert command(link, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == MAV.MAV_RESULT_ACCEPTED
+        nan = math.nan
+        takeoff = (MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, nan, nan, nan)
+        assert command(link, *takeoff).result == MAV.MAV_RESULT_ACCEPTED
+        first = srv.fc.auto.hold.pos_ned_m.copy()
+        for _ in range(3):  # resends while the wind pushes the climbing vehicle east
+            assert recv(link, "LOCAL_POSITION_NED", 3, lambda m: m.z < -0.3) is not None
+            assert command(link, *takeoff).result == MAV.MAV_RESULT_ACCEPTED
+        assert srv.vehicle.pos_ned_m[1] > first[1] + 0.02  # it did drift meanwhile
+        assert (srv.fc.auto.hold.pos_ned_m == first).all()  # and the hold point stayed

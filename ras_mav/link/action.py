@@ -44,26 +44,32 @@ class Action:
         self.link, self.telemetry = link, telemetry
         self.timeout_s, self.retries = timeout_s, retries
 
-    def command(self, cmd: int, *params: float, what: str | None = None) -> ActionResult:
+    def command(self, cmd: int, *params: float, what: str | None = None,
+                seen: Callable[[Telemetry], bool] | None = None) -> ActionResult:
         """Send COMMAND_LONG (resent with a rising confirmation) until an ACK or time-out;
         a TEMPORARILY_REJECTED answer (PX4's for a refused arm or mode switch, "not now") is
-        asked again TEMPORARY_TRIES times, TEMPORARY_WAIT_S vehicle seconds apart."""
-        r = self._command_once(cmd, params, what)
+        asked again TEMPORARY_TRIES times, TEMPORARY_WAIT_S vehicle seconds apart. With
+        `seen`, a command whose effect telemetry already shows is not resent (its ACK was
+        lost, not the command): a vehicle that restarts a command on each resend would
+        otherwise do it again."""
+        r = self._command_once(cmd, params, what, seen)
         for _ in range(TEMPORARY_TRIES - 1):
             if r.result != "TEMPORARILY_REJECTED":
                 break
             self.link.clock.sleep(self.telemetry.clock.wall_s(TEMPORARY_WAIT_S))
-            r = self._command_once(cmd, params, what)
+            r = self._command_once(cmd, params, what, seen)
         return r
 
-    def _command_once(self, cmd: int, params: tuple[float, ...], what: str | None
-                      ) -> ActionResult:
+    def _command_once(self, cmd: int, params: tuple[float, ...], what: str | None,
+                      seen: Callable[[Telemetry], bool] | None = None) -> ActionResult:
         ident = self.telemetry.identity
         what = what or _NAMES.get(cmd, f"command {cmd}")
         if ident is None:
             return ActionResult(what, "TIMEOUT")
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         for confirmation in range(self.retries):
+            if confirmation and seen is not None and seen(self.telemetry):
+                return ActionResult(what, "ACCEPTED", seen_only=True)
             msg = self.link._mav.command_long_encode(ident.sysid, ident.compid, cmd,
                                                     confirmation, *p)
             ack = self.link.wait_for(
@@ -99,8 +105,10 @@ class Action:
     def hold(self) -> ActionResult:
         return self.set_mode(self.telemetry.modes.hold)
 
-    def takeoff(self, height_m: float) -> ActionResult:
-        """Climb to height_m above home (PX4 wants AMSL in param 7, ArduPilot relative)."""
+    def takeoff(self, height_m: float, seen: Callable[[Telemetry], bool] | None = None
+                ) -> ActionResult:
+        """Climb to height_m above home (PX4 wants AMSL in param 7, ArduPilot relative);
+        `seen`: the climb shows in telemetry (then a lost ACK is not answered by a resend)."""
         ident = self.telemetry.identity
         if ident is not None and ident.autopilot == protocol.MAV_AUTOPILOT_PX4:
             home = self.telemetry.home_alt_m
@@ -108,7 +116,7 @@ class Action:
         else:
             alt = height_m
         return self.command(protocol.CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan,
-                            alt, what="takeoff")
+                            alt, what="takeoff", seen=seen)
 
     def land(self) -> ActionResult:
         return self.command(protocol.CMD_NAV_LAND, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan,
