@@ -92,6 +92,13 @@ class ForkedChild:
             self._pidfd = None
 
 
+def _max_fd() -> int:
+    try:
+        return int(os.sysconf("SC_OPEN_MAX"))
+    except (OSError, ValueError):
+        return 65536
+
+
 def _child(main: Callable[[list[str]], int | None], argv: list[str], out_w: int, err_w: int,
            sync_w: int, parent_ends: tuple[int, ...]) -> None:
     """In the forked child: a session of its own, the pipes as stdio, main(argv), exit."""
@@ -107,6 +114,8 @@ def _child(main: Callable[[list[str]], int | None], argv: list[str], out_w: int,
         os.dup2(err_w, 2)
         for fd in (null, out_w, err_w):
             os.close(fd)
+        # nothing else of the parent's: its bound link socket, its pipes to a pool, files
+        os.closerange(3, _max_fd())
         signal.signal(signal.SIGTERM, signal.SIG_DFL)  # main() sets its own
         # fresh streams on the new fds (the parent's buffers are never flushed here)
         sys.stdin = open(0, closefd=False)  # noqa: SIM115

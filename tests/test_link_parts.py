@@ -205,3 +205,26 @@ def test_lockstep_pump_delivers_each_frame_at_its_end_and_keeps_its_clock_to_its
     assert times_ms == sorted(times_ms) and {t % clock.frame_ms for t in times_ms} == {0}
     assert times_ms[:2] == [0, 0] and times_ms[2] == clock.frame_ms
     assert rx.rx_count == len(tapped) and tx.tx_count == 0
+
+
+def test_a_link_on_port_0_says_which_port_it_holds():
+    """A fly case binds its port before the SITL and relay are told it, so that no other
+    process (another worker's flight) can take it in between: a port picked free and bound
+    later was taken once in a 228-flight campaign ("Address already in use")."""
+    import socket
+
+    from ras_mav.link.transport import bind_udp, link_on, open_link
+
+    bound = bind_udp()
+    with link_on(bound) as link:
+        port = link.local_port
+        assert port is not None and port > 0 and link.url == f"udpin:127.0.0.1:{port}"
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+            with pytest.raises(OSError):
+                other.bind(("127.0.0.1", port))  # held
+            mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+            hb = mav.heartbeat_encode(mav2.MAV_TYPE_QUADROTOR, mav2.MAV_AUTOPILOT_PX4, 0, 0, 0)
+            other.sendto(hb.pack(mav), ("127.0.0.1", port))  # and it is the one listening
+            assert link.wait_for(lambda f: f.name == "HEARTBEAT", 2.0) is not None
+    with open_link("udpout:127.0.0.1:9") as out:
+        assert out.local_port is not None  # udpout sends from a bound ephemeral port

@@ -89,10 +89,10 @@ def _clock(req: FlightRequest) -> tuple[float, Clock]:
 def fly(req: FlightRequest) -> FlightOutcome:
     from ras_mav.executive import fly as fly_plan
     from ras_mav.link.lockstep import lockstep_metadata, wait_for_lock
-    from ras_mav.link.transport import open_link
+    from ras_mav.link.transport import bind_udp, link_on
     from ras_mav.record import Recorder
     from ras_mav.relay import Relay
-    from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
+    from ras_mav.sitl_process import SitlOptions, SitlProcess
 
     speed, clock = _clock(req)
     m = req.mission
@@ -103,7 +103,8 @@ def fly(req: FlightRequest) -> FlightOutcome:
                           noise_pos_m=a.noise_pos_m, noise_vel_mps=a.noise_vel_mps,
                           lag_s=a.lag_s, lockstep=req.lockstep)
     cap_s = 30.0 + 3.0 * (req.plan.duration_s + m.flight.stay_s + _TAKEOFF_ALLOWANCE_S) / speed
-    gcs = free_udp_port()
+    bound = bind_udp()  # the ground's port, held before the relay and the SITL are told it
+    gcs = bound.port
     relay = None
     if req.relay_faults:
         up, down = _faults(req.relay_faults, speed)
@@ -118,7 +119,7 @@ def fly(req: FlightRequest) -> FlightOutcome:
         rec = Recorder(req.log, clock=clock).start()
         try:
             rec.metadata("sitl", options.to_metadata())
-            link = open_link(f"udpin:127.0.0.1:{gcs}", tap=rec.frame, clock=clock)
+            link = link_on(bound, tap=rec.frame, clock=clock)
             try:
                 wait_for_lock(link, LOCK_TIMEOUT_S)
                 result = fly_plan(m, req.plan, link, rec, speed=speed)
@@ -131,6 +132,7 @@ def fly(req: FlightRequest) -> FlightOutcome:
     except LinkError as exc:
         link_error = str(exc)
     finally:
+        bound.close()  # if the link never took it
         sitl_exit = sitl.stop()
         if relay is not None:
             relay.stop()

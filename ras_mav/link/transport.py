@@ -14,9 +14,12 @@ heartbeat, params) encode every message ras-mav sends with `Link._mav`.
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 from pymavlink import mavutil
 
@@ -54,6 +57,13 @@ class Link:
             reader = Pump(self._rx, self._tx, clock).run
         self._thread = threading.Thread(target=reader, name="ras-mav-link", daemon=True)
         self._thread.start()
+
+    @property
+    def local_port(self) -> int | None:
+        """The UDP port this end listens on: open `udpin:127.0.0.1:0` and give this port to
+        the vehicle, and no other process can take it in between (a port picked free and
+        bound later can be)."""
+        return self._wire.local_port
 
     # -- sending -------------------------------------------------------------------------
     def send(self, msg: Message) -> MavFrame:
@@ -159,6 +169,38 @@ def open_link(url: str, tap: Tap | None = None, sysid: int = protocol.GCS_SYSID,
     except (OSError, ValueError, OverflowError, ImportError) as exc:
         raise LinkError(f"{url}: cannot open ({_reason(exc)})") from None
     return Link(url, conn, tap, sysid, compid, signing_key, clock)
+
+
+@dataclass
+class BoundUdp:
+    """A UDP port bound before anyone is told it: no other process can take it in between,
+    as one picked free and bound later can be. No thread runs yet, so a SITL can still be
+    forked from this process (ras_mav/forked.py); `link_on` starts the link on it."""
+
+    conn: Any  # the pymavlink connection, bound
+    port: int
+    url: str
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.conn.close()
+
+
+def bind_udp(host: str = "127.0.0.1") -> BoundUdp:
+    """Bind a UDP port the system picks (the ground's end of a fly case)."""
+    try:
+        conn = mavutil.mavlink_connection(f"udpin:{host}:0", source_system=protocol.GCS_SYSID,
+                                          source_component=protocol.GCS_COMPID,
+                                          autoreconnect=False, retries=0)
+    except OSError as exc:
+        raise LinkError(f"udpin:{host}:0: cannot open ({_reason(exc)})") from None
+    port = int(conn.port.getsockname()[1])
+    return BoundUdp(conn, port, f"udpin:{host}:{port}")
+
+
+def link_on(bound: BoundUdp, tap: Tap | None = None, clock: Clock = WALL) -> Link:
+    """The link on a bound port (the log's endpoint names the port)."""
+    return Link(bound.url, bound.conn, tap, clock=clock)
 
 
 def _reason(exc: BaseException) -> str:
