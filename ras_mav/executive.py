@@ -5,7 +5,9 @@ estimate, health, home, limits, on PX4 the takeoff floor and the stream-loss fai
 (flight/preflight.py), the
 transit from the vehicle's position to the plan's start planned and verified (transit.py),
 compile) -> arm (from a mode that allows it) -> takeoff -> prime (setpoints before the mode
-switch, PX4's rule) -> offboard (OFFBOARD on PX4, GUIDED on ArduPilot) -> transit and plan
+switch, PX4's rule) -> offboard (OFFBOARD on PX4, GUIDED on ArduPilot) -> air (robust
+flight: a hover that measures the air; stronger than declared, the mission is planned again
+for it or the flight lands there, flight/air_phase.py) -> transit and plan
 as one stream on the vehicle's clock with the path follower's correction (the transit's
 setpoints have negative stream times, the plan's start at 0) -> stay -> land and disarm (or
 hold). The watchdog ends any phase early (link lost, vehicle left offboard, tracking error
@@ -20,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ras_mav.flight import arming, ending, preflight, setup
+from ras_mav.flight.air_phase import measured_air
 from ras_mav.flight.arming import refused as _refused
 from ras_mav.flight.conclusion import conclude
 from ras_mav.flight.feedforward import shaped
@@ -95,8 +98,8 @@ class _Flight:
         try:
             try:
                 for phase in (self._connect, self._preflight, self._arm, self._takeoff,
-                              self._prime_and_offboard, self._transit, self._stream,
-                              self._stay):
+                              self._prime_and_offboard, self._air, self._transit,
+                              self._stream, self._stay):
                     phase()
                 completed, reason = True, "flew the plan and held the target"
                 self._land_or_hold()
@@ -162,6 +165,16 @@ class _Flight:
         if not r.ok:
             raise _refused(self.tel.modes.offboard, r)
         self.v.watchdog.in_offboard = True
+
+    def _air(self) -> None:
+        """Robust flight: hover, measure the air; stronger than declared: planned again for
+        it (flight/air_phase.py), or Abort before the transit."""
+        new = measured_air(self.m, self.budget, self.plan, self.limits, self.v, self.topics,
+                           self._enter)
+        if new is not None:
+            self.budget, self.m, self.plan = new.budget, new.mission, new.plan
+            self.transit, self.stream = planned_stream(
+                self.m, self.plan, self.v.state("air"), self.limits, self.topics, moving=True)
 
     def _transit(self) -> None:
         """Stream from the transit's first setpoint; the plan's start is stream time 0."""

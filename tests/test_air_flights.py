@@ -58,18 +58,37 @@ def test_default_flight_holds_the_spec_by_the_truth(tmp_path, level):
 
 
 def test_strong_air_stays_out_of_every_box(tmp_path):
-    m, out, truth, _ = _fly(tmp_path, _air("strong", 1))
+    """Strong air against the declared moderate: the hover measures it stronger, the flight
+    is planned again for it (or does not start the transit), and the truth never touches a
+    box; it holds or aborts with a one-line reason."""
+    m, out, truth, log = _fly(tmp_path, _air("strong", 1))
     assert truth.rows > 0 and truth.min_clearance_m > 0.0, truth
     if not out.ok:
         assert out.reason and "\n" not in out.reason
+    said = [str(msg.data.get("message")) for msg in open_flight(log).messages[schemas.LOG]]
+    assert any("stronger than the declared moderate air" in s for s in said), said
+
+
+def test_the_same_strong_air_case_flies_the_same_truth_twice(tmp_path):
+    """Lockstep and a replanner whose budget is work, not wall time: the same case and seed
+    give the same truth, bit for bit (strong air replans several times)."""
+    runs = []
+    for k in (1, 2):
+        (tmp_path / str(k)).mkdir()
+        _, out, _, log = _fly(tmp_path / str(k), _air("strong", 3), start=(4.5, 0.5))
+        runs.append(((tmp_path / str(k) / "truth.csv").read_bytes(), out.reason))
+        replans = open_flight(log).messages.get(schemas.PLAN_REPLAN, [])
+        assert len(replans) >= 2, out.reason
+    assert runs[0] == runs[1]
 
 
 def test_a_gust_pulse_triggers_a_replan(tmp_path):
-    """Calm air but for a 1 m/s² pulse north from 12 s to 13.5 s of simulated time, in the
-    stream: the vehicle drifts beyond the declared air's tube, ras-mav replans from the
-    measured state, logs it on /plan/replan, and still holds the spec by the truth."""
+    """Calm air but for a 1 m/s² pulse north from 18 s to 19.5 s of simulated time, in the
+    stream (after the hover that measures the air): the vehicle drifts beyond the declared
+    air's tube, ras-mav replans from the measured state, logs it on /plan/replan, and still
+    holds the spec by the truth."""
     m, out, truth, log = _fly(tmp_path, AirSample(seed=2), start=(0.5, 0.5),
-                              sitl_args=("--gust-pulse", "12,1.5,1.0,0"))
+                              sitl_args=("--gust-pulse", "18,1.5,1.0,0"))
     replans = [msg.data for msg in open_flight(log).messages.get(schemas.PLAN_REPLAN, [])]
     assert replans, out.reason
     first = replans[0]

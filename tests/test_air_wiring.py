@@ -206,3 +206,21 @@ def test_truth_is_judged_to_the_touchdown(tmp_path):
              for i, r in enumerate(rows)]  # out of the target in the air: not stayed
     (tmp_path / "e.csv").write_text("\n".join(early) + "\n")
     assert not judge_truth(tmp_path / "e.csv", m).stayed
+
+
+def test_a_replan_near_one_box_keeps_the_whole_margin_from_the_others():
+    """A replan from 0.1 beside box 0 shrinks the margin for box 0 only (to 0.9 of the
+    start's distance), every other box keeps the replan margin; the fallback shrinks it for
+    all. Measured: a plan that kept the shrunk margin from every box flew into the next."""
+    from ras_mav.flight.replan import START_SHARE, replan_margin, replan_problems
+
+    m = load_mission(MISSIONS / "paper-framed.toml")
+    b = budget_for(m)
+    x0 = np.array([2.1, 0.0, 1.5, 0.0])  # 0.1 east of box 0 = [1, 2] x [1, 2]
+    per_box, uniform = replan_problems(m, b, x0)
+    margin = replan_margin(b, 0.0, m.frame.m_per_unit)
+    grown = [q.x_hi - u.x_hi for q, u in zip(per_box.unsafe, m.problem.unsafe)]
+    assert per_box.margin == 0.0 and grown[0] == pytest.approx(START_SHARE * 0.1)
+    assert grown[1:] == pytest.approx([margin] * (len(grown) - 1))
+    assert uniform.margin == pytest.approx(START_SHARE * 0.1)
+    assert per_box.state_valid(x0) and uniform.state_valid(x0)

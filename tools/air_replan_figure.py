@@ -26,7 +26,7 @@ MISSION = Path(__file__).resolve().parent.parent / "missions" / "paper-framed.to
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--pulse", default="20,1.5,1.0,0", help="T_S,DUR_S,N,E (vehicle time)")
+    ap.add_argument("--pulse", default="26,1.5,1.0,0", help="T_S,DUR_S,N,E (vehicle time)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     m = load_mission(MISSION)

@@ -34,6 +34,7 @@ from ras_mav.compiler import compile_plan
 from ras_mav.flight.feedforward import shaped
 from ras_mav.mission import Mission
 from ras_mav.model import DoubleIntegrator, Problem
+from ras_mav.model.sets import Box
 from ras_mav.plan import Plan
 from ras_mav.planning import registry
 from ras_mav.planning.base import PlanStatus, StopCondition
@@ -53,6 +54,9 @@ BLEND_SHARE = 0.25  # of the headroom's acceleration, for the splice's offset
 BLEND_MIN_S, BLEND_MAX_S = 0.5, 5.0
 PLANNER = "route-lp"
 PLANNING_LIMIT_S = 0.25  # ground seconds; a time-out skips this replan (the next may do)
+# In lockstep the vehicle waits while the ground plans, so a wall-clock limit would only make
+# the flight depend on the machine's load: there the budget is work, not time (route-lp's
+# LP ladder without its MILP fallback, milliseconds, deterministic).
 AUTHORITY_LADDER = (0.0, 0.5, 1.0)  # shares of u_max tried after the headroom's own bound
 
 
@@ -192,17 +196,32 @@ def replan_margin(budget: Budget, drift_seen_m: float, m_per_unit: float) -> flo
     return max(budget.margin_field, grown)
 
 
-def replan_problem(mission: Mission, budget: Budget, x0: np.ndarray,
-                   clearance_field: float, drift_seen_m: float = 0.0) -> Problem:
+START_SHARE = 0.9  # a box the start is nearer than the margin is kept this share of it
+
+
+def replan_problems(mission: Mission, budget: Budget, x0: np.ndarray,
+                    drift_seen_m: float = 0.0) -> list[Problem]:
     """The mission's problem from x0, planned within the headroom's acceleration, with the
-    replan margin (shrunk below the clearance the vehicle has now) and the settle box."""
+    replan margin and the settle box; first with the margin shrunk only for the boxes the
+    start is nearer than it (to START_SHARE of the start's distance: measured, a plan that
+    kept the shrunk margin from every box flew into the next one), then, if that finds
+    nothing, with it shrunk for every box."""
     p = mission.problem
     dyn = DoubleIntegrator(p.dynamics.tau_s, 0.999 * budget.headroom * p.dynamics.u_max,
                            p.dynamics.v_max)
-    margin = min(replan_margin(budget, drift_seen_m, mission.frame.m_per_unit),
-                 0.9 * clearance_field)
-    problem = replace(p, dynamics=dyn).with_start(x0).with_margin(max(0.0, margin))
-    return settle_problem(problem, mission.settle_margin)
+    margin = replan_margin(budget, drift_seen_m, mission.frame.m_per_unit)
+    base = replace(p, dynamics=dyn).with_start(x0)
+    near = [_linf_distance(b, x0) for b in p.unsafe]
+    per_box = replace(base, margin=0.0, unsafe=tuple(
+        b.inflated(max(0.0, min(margin, START_SHARE * d))) for b, d in zip(p.unsafe, near)))
+    uniform = base.with_margin(max(0.0, min([margin, *(START_SHARE * d for d in near)])))
+    return [settle_problem(q, mission.settle_margin) for q in (per_box, uniform)]
+
+
+def _linf_distance(box: Box, x: np.ndarray) -> float:
+    """How far a box can grow (Box.inflated, square corners) before it reaches x's position."""
+    px, py = float(x[0]), float(x[2])
+    return max(box.x_lo - px, px - box.x_hi, box.y_lo - py, py - box.y_hi, 0.0)
 
 
 def reference_at(stream: SetpointStream, t_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -223,11 +242,13 @@ class NoPlan:
 def splice(mission: Mission, budget: Budget, limits: VehicleLimits, stream: SetpointStream,
            t_state_s: float, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray,
            t_earliest_s: float, blend_accel_mps2: float = 0.05,
-           drift_seen_m: float = 0.0) -> Splice | NoPlan:
+           drift_seen_m: float = 0.0, work_budget: bool = False) -> Splice | NoPlan:
     """A new stream from the state measured at stream time t_state_s, starting at the first
     setpoint at or after t_earliest_s; or why there is none. The state is carried to the
     splice instant with the error it has to the stream (the vehicle keeps following it
-    until then): position = reference + error, velocity likewise."""
+    until then): position = reference + error, velocity likewise. `work_budget` (lockstep):
+    plan with route-lp's LPs only and no wall-clock limit, so that the same state gives
+    the same plan on every run."""
     k = int(np.searchsorted(stream.t_s, t_earliest_s - 1e-9))
     if k >= len(stream) - 1:
         return NoPlan("the stream ends before a new plan could start", False)
@@ -239,18 +260,21 @@ def splice(mission: Mission, budget: Budget, limits: VehicleLimits, stream: Setp
     v = np.clip(frame.vec_from_ned(vel[:2].reshape(1, 2))[0],
                 -0.999 * p.dynamics.v_max, 0.999 * p.dynamics.v_max)
     x0 = np.array([xy[0], v[0], xy[1], v[1]])
-    clear = clearance_m(mission, pos) / frame.m_per_unit
-    problem = replan_problem(mission, budget, x0, clear, drift_seen_m)
+    problems = replan_problems(mission, budget, x0, drift_seen_m)
     spec = registry.get(PLANNER)
+    params = mission.planner.params_for(PLANNER)
+    limit_s: float | None = PLANNING_LIMIT_S / len(AUTHORITY_LADDER)
+    if work_budget:
+        params, limit_s = replace(params, fallback=False), None
     t0 = time.perf_counter()
-    for share in AUTHORITY_LADDER:
+    for problem, share in ((q, s) for q in problems for s in AUTHORITY_LADDER):
         # the headroom's acceleration first, then more of the vehicle's u_max (the headroom
         # is for corrections; a plan that brakes clear of the boxes comes first); each rung
         # gets a short time limit (route-lp from a fast state at a low bound may need its
         # MILP fallback: 1.8 s measured, against 50 ms with the whole u_max)
-        result = spec.solve(_authority(problem, p, share), mission.planner.params_for(PLANNER),
+        result = spec.solve(_authority(problem, p, share), params,
                             np.random.default_rng(mission.planner.seed),
-                            StopCondition(time_limit_s=PLANNING_LIMIT_S / len(AUTHORITY_LADDER)))
+                            StopCondition(time_limit_s=limit_s))
         if result.plan is not None or result.status is PlanStatus.INVALID_START:
             break
     planning_s = time.perf_counter() - t0

@@ -24,6 +24,7 @@ from ras_mav.flight.topics import FlightTopics
 from ras_mav.flight.vehicle import Vehicle
 from ras_mav.flight.watchdog import Abort
 from ras_mav.link.telemetry import VehicleState
+from ras_mav.lockstep import LockstepClock
 from ras_mav.mission import Mission
 from ras_mav.planning.robust import Budget
 from ras_mav.record import schemas
@@ -44,6 +45,7 @@ class ReplanningStream:
         self._due: tuple[str, str, VehicleState] | None = None
         self.flown: SetpointStream | None = None  # the stream with every splice so far
         self.drift_seen_m = 0.0  # the largest path error of the stream so far
+        self.work_budget = isinstance(v.link.clock, LockstepClock)  # replan.splice
 
     def fly(self, stream: SetpointStream, started: bool = False) -> SetpointStream:
         """Stream from the vehicle's t0_s (set by follow; `started`: already streaming)
@@ -68,7 +70,7 @@ class ReplanningStream:
             earliest = clock.now() - v.t0_s + self.cfg.lead_at(clock.rate)
             result = splice(self.m, self.budget, self.limits, stream, t_s, st.pos_ned_m,
                             st.vel_ned_mps, earliest, self.cfg.blend_accel_mps2,
-                            self.drift_seen_m)
+                            self.drift_seen_m, self.work_budget)
             self.history_s.append(t_s)
             if isinstance(result, Splice) and clock.now() - v.t0_s >= result.splice_t_s:
                 result = NoPlan("planned too late for its splice instant", True)
