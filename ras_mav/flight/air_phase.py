@@ -1,8 +1,9 @@
 """The hover before the transit: measure the air (flight/air_estimate.py) and, when it is
 stronger than the mission declared, re-budget for the measured air: plan the mission again
-with that air's margin and headroom and a settle point deep in the target, or, when that air leaves nothing to plan with (or no
-plan keeps its margin), do not start the transit: descend over the hover point and abort
-with the one-line reason (the executive then lands there)."""
+with that air's margin and headroom and a settle point deep in the target; or, when that
+air leaves too little acceleration to plan with (or no plan keeps its margin), do not
+start the transit: descend over the hover point and abort with the one-line reason (the
+executive then lands there)."""
 
 from __future__ import annotations
 
@@ -23,7 +24,8 @@ from ras_mav.planning.robust import Budget, budget_for
 from ras_mav.record import schemas
 from ras_mav.setpoints import VehicleLimits
 
-
+MIN_HEADROOM = 0.1  # share of u_max below which the measured air leaves nothing to fly with
+#                    (measured: 0.5 % stretched a 2 s transit to 450 s)
 DEEP_SETTLE_SHARE = 0.8  # of the target's smaller half-width, in air stronger than declared
 
 
@@ -85,8 +87,12 @@ def measured_air(m: Mission, budget: Budget, plan: Plan, limits: VehicleLimits, 
     assert budget.loop is not None
     new = budget_for(mm, limits.accel_max_mps2, budget.loop.autopilot)
     why = new.why
+    if new.feasible and new.headroom < MIN_HEADROOM:
+        why = (f"the measured air leaves {100 * new.headroom:.0f} % of the vehicle's "
+               f"acceleration to plan with (less than {100 * MIN_HEADROOM:.0f} %: the plan "
+               "would crawl)")
     result = None
-    if new.feasible:
+    if new.feasible and new.headroom >= MIN_HEADROOM:
         mm = replace(mm, flight=replace(mm.flight, headroom=new.headroom),
                      settle_margin=deep_settle_margin(m))
         name = plan.planner if plan.planner in registry.names() else None
