@@ -11,7 +11,8 @@ import pytest
 from ras_mav.flight.air_estimate import SETTLE_S, estimate_air, noise_std_m
 from ras_mav.mission import load_mission
 from ras_mav.planning.robust import budget_for
-from ras_mav.robust import AIR_LEVELS, Air, tube_for
+from ras_mav.robust import AIR_LEVELS
+from ras_mav.robust.tube import gust_response
 from tests.conftest import MISSIONS
 
 RATE_HZ = 30.0
@@ -22,19 +23,23 @@ def _loop():
 
 
 def _hover(noise_m: float, gust_mps2: float, seed: int, hover_s: float = 6.0):
-    """(t, pos) of a synthetic hover at the origin: a slow error whose rms is the loop's
-    answer to `gust_mps2` (two sines per axis), plus white noise on each sample."""
+    """(t, pos, vel, loop) of a synthetic hover at the origin: a slow error (two sines per
+    axis) whose rms, and whose speed's rms, are the loop's answer to `gust_mps2`, plus
+    white noise on each position sample."""
     loop = _loop()
-    unit = Air(level="unit", gust_mps2=1.0, noise_pos_m=0.0, lag_s=AIR_LEVELS["moderate"].lag_s)
-    rms = gust_mps2 * tube_for(unit, loop, 0.0).gust_sigma_m
+    k_pos, k_vel, _ = gust_response(loop, AIR_LEVELS["moderate"].gust_tau_s)
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, hover_s, 1.0 / RATE_HZ)
-    slow = np.column_stack([np.sin(0.9 * t + ph) + np.sin(2.3 * t + 2 * ph)
-                            for ph in rng.uniform(0, 6.28, 2)])
+    ph = rng.uniform(0, 6.28, 2)
+    slow = np.column_stack([np.sin(0.9 * t + p) + np.sin(2.3 * t + 2 * p) for p in ph])
+    speed = np.column_stack([0.9 * np.cos(0.9 * t + p) + 2.3 * np.cos(2.3 * t + 2 * p)
+                             for p in ph])
     judged = t >= SETTLE_S
-    slow *= rms / np.sqrt(np.mean(slow[judged] ** 2, axis=0))
-    pos = np.column_stack([slow, np.zeros(len(t))]) + noise_m * rng.standard_normal((len(t), 3))
-    return t, pos, loop
+    slow *= gust_mps2 * k_pos / np.sqrt(np.mean(slow[judged] ** 2, axis=0))
+    speed *= gust_mps2 * k_vel / np.sqrt(np.mean(speed[judged] ** 2, axis=0))
+    zero = np.zeros((len(t), 1))
+    pos = np.hstack([slow, zero]) + noise_m * rng.standard_normal((len(t), 3))
+    return t, pos, np.hstack([speed, zero]), loop
 
 
 @pytest.mark.parametrize("sigma", [0.0, 0.02, 0.05])
@@ -56,8 +61,8 @@ def test_uneven_samples_are_left_out():
 
 
 def test_moderate_hover_is_within_the_declared_moderate_air():
-    t, pos, loop = _hover(0.02, 0.2, seed=1)
-    est = estimate_air(t, pos, np.zeros(3), AIR_LEVELS["moderate"], loop)
+    t, pos, vel, loop = _hover(0.02, 0.2, seed=1)
+    est = estimate_air(t, pos, vel, np.zeros(3), AIR_LEVELS["moderate"], loop)
     assert est is not None and not est.stronger and est.air == AIR_LEVELS["moderate"]
     assert est.noise_pos_m == pytest.approx(0.02, rel=0.15)
     assert est.gust_mps2 == pytest.approx(0.2, rel=0.15)
@@ -65,9 +70,9 @@ def test_moderate_hover_is_within_the_declared_moderate_air():
 
 
 def test_strong_hover_is_stronger_than_declared_and_raises_noise_and_gust():
-    t, pos, loop = _hover(0.05, 0.4, seed=2)
+    t, pos, vel, loop = _hover(0.05, 0.4, seed=2)
     declared = AIR_LEVELS["moderate"]
-    est = estimate_air(t, pos, np.zeros(3), declared, loop)
+    est = estimate_air(t, pos, vel, np.zeros(3), declared, loop)
     assert est is not None and est.stronger, est
     assert est.noise_pos_m == pytest.approx(0.05, rel=0.15)
     assert est.gust_mps2 == pytest.approx(0.4, rel=0.15)
@@ -80,11 +85,11 @@ def test_strong_hover_is_stronger_than_declared_and_raises_noise_and_gust():
 
 
 def test_noise_alone_beyond_the_tolerance_is_stronger():
-    t, pos, loop = _hover(0.05, 0.0, seed=4)
-    est = estimate_air(t, pos, np.zeros(3), AIR_LEVELS["moderate"], loop)
+    t, pos, vel, loop = _hover(0.05, 0.0, seed=4)
+    est = estimate_air(t, pos, vel, np.zeros(3), AIR_LEVELS["moderate"], loop)
     assert est is not None and est.stronger and est.air.gust_mps2 == 0.2
 
 
 def test_too_short_a_hover_gives_no_estimate():
-    t, pos, loop = _hover(0.02, 0.2, seed=5, hover_s=SETTLE_S + 0.5)
-    assert estimate_air(t, pos, np.zeros(3), AIR_LEVELS["moderate"], loop) is None
+    t, pos, vel, loop = _hover(0.02, 0.2, seed=5, hover_s=SETTLE_S + 0.5)
+    assert estimate_air(t, pos, vel, np.zeros(3), AIR_LEVELS["moderate"], loop) is None

@@ -62,7 +62,8 @@ def hover(v: Vehicle, topics: FlightTopics,
     states = [s for s in topics.states if t0 <= s.t_s <= end]
     assert budget.loop is not None
     est = estimate_air(np.array([s.t_s for s in states]),
-                       np.array([s.pos_ned_m for s in states]).reshape(-1, 3), point,
+                       np.array([s.pos_ned_m for s in states]).reshape(-1, 3),
+                       np.array([s.vel_ned_mps for s in states]).reshape(-1, 3), point,
                        budget.air, budget.loop)
     return point, est
 
@@ -88,7 +89,7 @@ def measured_air(m: Mission, budget: Budget, plan: Plan, limits: VehicleLimits, 
     new = budget_for(mm, limits.accel_max_mps2, budget.loop.autopilot)
     why = new.why
     if new.feasible and new.headroom < MIN_HEADROOM:
-        why = (f"the measured air leaves {100 * new.headroom:.0f} % of the vehicle's "
+        why = (f"the measured air leaves {100 * new.headroom:.1f} % of the vehicle's "
                f"acceleration to plan with (less than {100 * MIN_HEADROOM:.0f} %: the plan "
                "would crawl)")
     result = None
@@ -112,9 +113,9 @@ def measured_air(m: Mission, budget: Budget, plan: Plan, limits: VehicleLimits, 
 
 
 def _record(topics: FlightTopics, m: Mission, plan: Plan, est: AirEstimate) -> None:
-    """The new plan on /plan/replan (before the stream: t_s is NaN), for analyze."""
+    """The new plan on /plan/replan (before the stream: no stream time), for analyze."""
     topics.rec.message(schemas.PLAN_REPLAN, {
-        "t_s": float("nan"), "t_mono_ns": topics.clock.monotonic_ns(), "action": "replan",
+        "t_s": None, "t_mono_ns": topics.clock.monotonic_ns(), "action": "replan",
         "reason": est.describe(), "planner": plan.planner, "start": plan.states[0],
         "states": plan.states, "reach_index": plan.reach_index,
         "pos_ned_m": m.frame.to_ned(plan.states[:, [0, 2]])})

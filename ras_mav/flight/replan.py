@@ -12,8 +12,8 @@ out (no I/O; `flight/replanning.py` runs it in the stream phase).
 - **What** (`splice`): route-lp (a few ms) from the measured state, predicted to the splice
   instant, with the acceleration bound the headroom leaves (so the compiler need not
   stretch time, which would change the start velocity), the same margin or 1.5 times the
-  largest drift seen when that is more (at most 0.45 m; less where the vehicle already is
-  closer to a box) and the same settle point. The new plan is joined to
+  largest drift seen when that is more (at most 0.45 m; less for a box the vehicle already
+  is closer to, and only for that box) and the same settle point. The new plan is joined to
   the old stream at a setpoint instant on the old time base, and a cubic Hermite offset that
   starts at (old reference - new plan) in position and velocity and fades to zero over
   `blend_s` is added to its first part: the position and velocity setpoints stay continuous,

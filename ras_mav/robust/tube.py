@@ -184,6 +184,16 @@ def _gust_std(ss: StateSpace, output: str, air: Air) -> float:
     return stationary_std(ss, output, "d_mps2", air.gust_mps2**2, shaping_tau_s=air.gust_tau_s)
 
 
+def gust_response(loop: Loop, gust_tau_s: float) -> tuple[float, float, float]:
+    """The loop's stationary std of the position error (m) and the speed error (m/s) per
+    m/s² of gust std, and of the position error per m of position noise (per axis, a_ref
+    = 0): what a hover shows of the air (flight/air_estimate.py)."""
+    unit = Air(level="unit", gust_mps2=1.0, gust_tau_s=gust_tau_s, noise_pos_m=1.0)
+    ss, _, _ = _analysed(loop, gust_tau_s)
+    return (_gust_std(ss, "e_m", unit), _gust_std(ss, "ev_mps", unit),
+            _noise_std(ss, "e_m", unit, loop.noise_rate_hz))
+
+
 def headroom_for(air: Air, loop: Loop, u_max_mps2: float = 1.0,
                  k_sigma: float = K_SIGMA_HEADROOM) -> Headroom:
     """The acceleration the plan may use so that plan + feedback stays within u_max.
