@@ -87,7 +87,8 @@ def measured_air(m: Mission, budget: Budget, plan: Plan, limits: VehicleLimits, 
     mm = replace(m, flight=replace(m.flight, air=est.air))
     assert budget.loop is not None
     new = budget_for(mm, limits.accel_max_mps2, budget.loop.autopilot)
-    why = new.why
+    why = "" if new.head is None else (
+        f"the measured air leaves no acceleration to plan with ({new.head.describe()})")
     if new.feasible and new.headroom < MIN_HEADROOM:
         why = (f"the measured air leaves {100 * new.headroom:.1f} % of the vehicle's "
                f"acceleration to plan with (less than {100 * MIN_HEADROOM:.0f} %: the plan "
