@@ -69,6 +69,16 @@ def _level_at(alt_m: float) -> Callable[[VehicleState], bool]:
     return lambda st: abs(st.pos_ned_m[2] + alt_m) < 0.15 and abs(st.vel_ned_mps[2]) < 0.2
 
 
+def _air(f: _Flight, enter: Callable[[str], None]) -> None:
+    """The air phase (robust flight): hover and measure the air; stronger than declared, the
+    flight goes on planned for it (flight/air_phase.py), or Abort before the transit."""
+    new = measured_air(f.m, f.budget, f.plan, f.limits, f.v, f.topics, enter)
+    if new is not None:
+        f.budget, f.m, f.plan = new.budget, new.mission, new.plan
+        f.transit, f.stream = planned_stream(f.m, f.plan, f.v.state("air"), f.limits,
+                                             f.topics, moving=True)
+
+
 class _Flight:
     def __init__(self, mission: Mission, plan: Plan, link: Link, rec: Recorder, hold: bool,
                  speed: float | None, progress: Callable[[str], None] | None,
@@ -98,8 +108,8 @@ class _Flight:
         try:
             try:
                 for phase in (self._connect, self._preflight, self._arm, self._takeoff,
-                              self._prime_and_offboard, self._air, self._transit,
-                              self._stream, self._stay):
+                              self._prime_and_offboard, lambda: _air(self, self._enter),
+                              self._transit, self._stream, self._stay):
                     phase()
                 completed, reason = True, "flew the plan and held the target"
                 self._land_or_hold()
@@ -165,16 +175,6 @@ class _Flight:
         if not r.ok:
             raise _refused(self.tel.modes.offboard, r)
         self.v.watchdog.in_offboard = True
-
-    def _air(self) -> None:
-        """Robust flight: hover, measure the air; stronger than declared: planned again for
-        it (flight/air_phase.py), or Abort before the transit."""
-        new = measured_air(self.m, self.budget, self.plan, self.limits, self.v, self.topics,
-                           self._enter)
-        if new is not None:
-            self.budget, self.m, self.plan = new.budget, new.mission, new.plan
-            self.transit, self.stream = planned_stream(
-                self.m, self.plan, self.v.state("air"), self.limits, self.topics, moving=True)
 
     def _transit(self) -> None:
         """Stream from the transit's first setpoint; the plan's start is stream time 0."""
