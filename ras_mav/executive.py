@@ -5,7 +5,9 @@ estimate, health, home, limits, on PX4 the takeoff floor and the stream-loss fai
 (flight/preflight.py), the
 transit from the vehicle's position to the plan's start planned and verified (transit.py),
 compile) -> arm (from a mode that allows it) -> takeoff -> prime (setpoints before the mode
-switch, PX4's rule) -> offboard (OFFBOARD on PX4, GUIDED on ArduPilot) -> transit and plan
+switch, PX4's rule) -> offboard (OFFBOARD on PX4, GUIDED on ArduPilot) -> air (robust
+flight: a hover that measures the air; stronger than declared, the mission is planned again
+for it or the flight lands there, flight/air_phase.py) -> transit and plan
 as one stream on the vehicle's clock with the path follower's correction (the transit's
 setpoints have negative stream times, the plan's start at 0) -> stay -> land and disarm (or
 hold). The watchdog ends any phase early (link lost, vehicle left offboard, tracking error
@@ -20,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ras_mav.flight import arming, ending, preflight, setup
+from ras_mav.flight.air_phase import measured_air
 from ras_mav.flight.arming import refused as _refused
 from ras_mav.flight.conclusion import conclude
 from ras_mav.flight.feedforward import shaped
@@ -66,6 +69,16 @@ def _level_at(alt_m: float) -> Callable[[VehicleState], bool]:
     return lambda st: abs(st.pos_ned_m[2] + alt_m) < 0.15 and abs(st.vel_ned_mps[2]) < 0.2
 
 
+def _air(f: _Flight, enter: Callable[[str], None]) -> None:
+    """The air phase (robust flight): hover and measure the air; stronger than declared, the
+    flight goes on planned for it (flight/air_phase.py), or Abort before the transit."""
+    new = measured_air(f.m, f.budget, f.plan, f.limits, f.v, f.topics, enter)
+    if new is not None:
+        f.budget, f.m, f.plan = new.budget, new.mission, new.plan
+        f.transit, f.stream = planned_stream(f.m, f.plan, f.v.state("air"), f.limits,
+                                             f.topics, moving=True)
+
+
 class _Flight:
     def __init__(self, mission: Mission, plan: Plan, link: Link, rec: Recorder, hold: bool,
                  speed: float | None, progress: Callable[[str], None] | None,
@@ -95,8 +108,8 @@ class _Flight:
         try:
             try:
                 for phase in (self._connect, self._preflight, self._arm, self._takeoff,
-                              self._prime_and_offboard, self._transit, self._stream,
-                              self._stay):
+                              self._prime_and_offboard, lambda: _air(self, self._enter),
+                              self._transit, self._stream, self._stay):
                     phase()
                 completed, reason = True, "flew the plan and held the target"
                 self._land_or_hold()
