@@ -64,6 +64,11 @@ def fly(mission: Mission, plan: Plan, link: Link, recorder: Recorder, *, hold: b
     return flight.run()
 
 
+def _climbing(t: Telemetry) -> bool:
+    """The takeoff shows in telemetry: 0.1 m up."""
+    return t.state is not None and t.state.pos_ned_m[2] < -0.1
+
+
 def _level_at(alt_m: float) -> Callable[[VehicleState], bool]:
     """Climbed to alt_m above home (within 0.15 m) and no longer climbing."""
     return lambda st: abs(st.pos_ned_m[2] + alt_m) < 0.15 and abs(st.vel_ned_mps[2]) < 0.2
@@ -161,10 +166,7 @@ class _Flight:
     def _takeoff(self) -> None:
         self._enter("takeoff")
         alt = self.takeoff_alt_m
-        def climbing(t: Telemetry) -> bool:
-            return t.state is not None and t.state.pos_ned_m[2] < -0.1
-
-        r = self.v.confirmed(self.action.takeoff(alt, seen=climbing), climbing, 3.0)
+        r = self.v.confirmed(self.action.takeoff(alt, seen=_climbing), _climbing, 3.0)
         if not r.ok:
             raise _refused("to take off", r)
         self.v.watch(self.v.reached(_level_at(alt)), 40.0, "takeoff")

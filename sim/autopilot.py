@@ -44,15 +44,9 @@ NO_ARMING = (P.LAND, P.RTL)  # PX4 mode_req_prevent_arming
 class FlightController:
     """Mode state machine on top of the vehicle model."""
 
-    def __init__(
-        self,
-        persona: P.Persona,
-        params: Params,
-        vehicle: VehicleModel,
-        on_event: Callable[[str, int], None],
-        controller: Controller,
-        rc_present: bool = False,
-    ) -> None:
+    def __init__(self, persona: P.Persona, params: Params, vehicle: VehicleModel,
+                 on_event: Callable[[str, int], None], controller: Controller,
+                 rc_present: bool = False) -> None:
         self.persona = persona
         self.params = params
         self.vehicle = vehicle
@@ -144,11 +138,8 @@ class FlightController:
         if need is not None and self.mode.name != need:
             self._emit(f"takeoff denied: not in {need}", mav2.MAV_SEVERITY_WARNING)
             return MAV_RESULT_DENIED
-        if self.mode.behaviour == P.TAKEOFF:
-            # a climb in progress: idempotent, as MAVLink asks of commands that may be
-            # resent (mavlink.io, redundancy and de-duplication): a resend whose ACK was lost
-            # must not restart the climb from wherever the wind has pushed the vehicle
-            return MAV_RESULT_ACCEPTED
+        if self.mode.behaviour == P.TAKEOFF:  # a resend (its ACK lost) during the climb:
+            return MAV_RESULT_ACCEPTED  # idempotent, as MAVLink asks (sim/README.md)
         target = self.auto.start_takeoff(height_m)
         if self.persona.takeoff_mode == self.persona.offboard_mode:
             self.setpoint = target  # ArduPilot: a position target in GUIDED
