@@ -224,7 +224,9 @@ def test_a_link_on_port_0_says_which_port_it_holds():
                 other.bind(("127.0.0.1", port))  # held
             mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
             hb = mav.heartbeat_encode(mav2.MAV_TYPE_QUADROTOR, mav2.MAV_AUTOPILOT_PX4, 0, 0, 0)
+            got = threading.Event()
+            link.subscribe(lambda f: got.set() if f.name == "HEARTBEAT" else None)
             other.sendto(hb.pack(mav), ("127.0.0.1", port))  # and it is the one listening
-            assert link.wait_for(lambda f: f.name == "HEARTBEAT", 2.0) is not None
+            assert got.wait(5.0)
     with open_link("udpout:127.0.0.1:9") as out:
         assert out.local_port is not None  # udpout sends from a bound ephemeral port

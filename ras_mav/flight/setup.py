@@ -19,6 +19,10 @@ from ras_mav.robust import AutopilotGains, closed_loop, loop_for
 from ras_mav.setpoints import VehicleLimits
 
 DEFAULT_LIMITS = VehicleLimits(1.0, 1.0)  # when the vehicle does not report its own
+# HOME_POSITION requests before heights fall back to local z = 0 (measured: under 20 % loss
+# a lost HOME_POSITION left PX4's takeoff height NaN, so the vehicle climbed to its own
+# MIS_TAKEOFF_ALT and the ground waited for another height until its 40 s watch ran out)
+HOME_TRIES = 3
 
 
 def use_home(v: Vehicle, topics: FlightTopics) -> None:
@@ -26,8 +30,11 @@ def use_home(v: Vehicle, topics: FlightTopics) -> None:
     take-off spot; it is not always 0); the horizontal frame stays the vehicle's local
     NED, as the mission's [frame] origin_ned_m says."""
     tel = v.tel
-    v.action.request_home_position()
-    if not tel.wait(lambda t: t.home_ned_m is not None, tel.clock.wall_s(2.0)):
+    for _ in range(HOME_TRIES):  # the answer is a message like any other: it can be lost
+        v.action.request_home_position()
+        if tel.wait(lambda t: t.home_ned_m is not None, tel.clock.wall_s(2.0)):
+            break
+    else:
         topics.say("preflight: no HOME_POSITION: heights are taken from local z = 0",
                    schemas.WARNING)
         return
