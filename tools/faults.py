@@ -7,7 +7,8 @@ Each case starts a fresh SITL (`python -m sim`, with its truth CSV), a relay
 (`ras_mav.relay.Relay`) between it and the ground, and `ras-mav fly --connect` through the
 relay. Faults are given in vehicle seconds and scaled to wall time by the speed factor, so a
 case means the same at every speed. Triggered faults (outages, SIGKILL of the ground,
-restart of the SITL) start a fixed vehicle time after the SITL reports OFFBOARD.
+restart of the SITL) start a fixed vehicle time into the plan's stream: after the SITL
+reports OFFBOARD and after robust flight's hover that measures the air (HOVER_S).
 
 For every case the table says: did the vehicle's truth (the SITL's own state, not
 telemetry) stay out of every box; did it reach and stay (the flown verdict, or the truth's
@@ -37,6 +38,7 @@ sys.path.insert(0, str(ROOT))
 
 from ras_mav.errors import LogFormatError  # noqa: E402
 from ras_mav.fileio import write_json_atomic  # noqa: E402
+from ras_mav.flight.air_estimate import HOVER_S  # noqa: E402
 from ras_mav.mission import load_mission  # noqa: E402
 from ras_mav.record.reader import open_flight  # noqa: E402
 from ras_mav.relay import Faults, Relay  # noqa: E402
@@ -53,7 +55,7 @@ class Case:
     expect_failsafe: bool = False
     planner: str | None = None  # e.g. "multirate" with contingency
     contingency: bool = False
-    fault_after_s: float = 3.0  # vehicle seconds after OFFBOARD at which a trigger fires
+    fault_after_s: float = 3.0  # vehicle seconds into the stream at which a trigger fires
 
 
 @dataclass
@@ -177,7 +179,8 @@ def run_case(case: Case, mission_path: Path, speed: float, seed: int, work: Path
     sitl_exits: list[int | None] = []
     t_off = sitl.wait_event("mode OFFBOARD", 60.0)
     if t_off is not None and (case.outage_s is not None or case.kill):
-        time.sleep(max(0.0, t_off + case.fault_after_s / speed - time.monotonic()))
+        into_stream_s = case.fault_after_s + HOVER_S  # the air is measured before the stream
+        time.sleep(max(0.0, t_off + into_stream_s / speed - time.monotonic()))
         fault_at = time.monotonic()
         if case.outage_s is not None:
             relay.start_outage(case.outage_s / speed if math.isfinite(case.outage_s)
