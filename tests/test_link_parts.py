@@ -213,12 +213,12 @@ def test_a_link_on_port_0_says_which_port_it_holds():
     later was taken once in a 228-flight campaign ("Address already in use")."""
     import socket
 
-    from ras_mav.link.transport import bind_udp, link_on, open_link
+    from ras_mav.link.transport import bind_udp, link_on
 
     bound = bind_udp()
     with link_on(bound) as link:
-        port = link.local_port
-        assert port is not None and port > 0 and link.url == f"udpin:127.0.0.1:{port}"
+        port = bound.port
+        assert port > 0 and link.url == f"udpin:127.0.0.1:{port}"
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
             with pytest.raises(OSError):
                 other.bind(("127.0.0.1", port))  # held
@@ -228,5 +228,3 @@ def test_a_link_on_port_0_says_which_port_it_holds():
             link.subscribe(lambda f: got.set() if f.name == "HEARTBEAT" else None)
             other.sendto(hb.pack(mav), ("127.0.0.1", port))  # and it is the one listening
             assert got.wait(5.0)
-    with open_link("udpout:127.0.0.1:9") as out:
-        assert out.local_port is not None  # udpout sends from a bound ephemeral port

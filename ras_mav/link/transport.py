@@ -58,13 +58,6 @@ class Link:
         self._thread = threading.Thread(target=reader, name="ras-mav-link", daemon=True)
         self._thread.start()
 
-    @property
-    def local_port(self) -> int | None:
-        """The UDP port this end listens on: open `udpin:127.0.0.1:0` and give this port to
-        the vehicle, and no other process can take it in between (a port picked free and
-        bound later can be)."""
-        return self._wire.local_port
-
     # -- sending -------------------------------------------------------------------------
     def send(self, msg: Message) -> MavFrame:
         """Pack and send one message; returns its frame with the send time."""

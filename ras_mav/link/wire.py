@@ -29,15 +29,6 @@ class Wire:
             threading.Lock() if self.datagrams else contextlib.nullcontext())
 
     @property
-    def local_port(self) -> int | None:
-        """The UDP port this end is bound to (udpin:HOST:0 binds a free one), else None."""
-        sock = getattr(self._conn, "port", None) if self.datagrams else None
-        try:
-            return int(sock.getsockname()[1]) if sock is not None else None
-        except (OSError, AttributeError, IndexError):
-            return None
-
-    @property
     def waits(self) -> bool:
         """`read` waits up to its timeout for data (False: a connection without a file
         descriptor returns at once, and a reader loop must pause itself)."""
