@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from . import persona as P
@@ -24,6 +23,7 @@ from .failsafe import offboard_loss_action
 from .modes import AutoModes, Controller
 from .params import Params
 from .tracking import Setpoint
+from .vec import ZERO3, Vec3, norm_lt
 from .vehicle import VehicleModel
 
 MAV_RESULT_ACCEPTED = mav2.MAV_RESULT_ACCEPTED
@@ -39,6 +39,7 @@ LANDED_LANDING = mav2.MAV_LANDED_STATE_LANDING
 GRAVITY_MPS2 = 9.80665
 LANDED_SPEED_MPS = 0.1
 NO_ARMING = (P.LAND, P.RTL)  # PX4 mode_req_prevent_arming
+FALL3: Vec3 = (0.0, 0.0, GRAVITY_MPS2)
 
 
 class FlightController:
@@ -168,13 +169,13 @@ class FlightController:
         self.auto.enter(mode.behaviour)
         self._emit(f"mode {mode.name}", mav2.MAV_SEVERITY_INFO)
 
-    def update(self, t_s: float, dt_s: float) -> np.ndarray:
+    def update(self, t_s: float, dt_s: float) -> Vec3:
         """Commanded acceleration for the next physics step; runs timers and failsafes."""
         veh = self.vehicle
         self._update_landed(t_s)
         if not self.armed:
             self.falling = self.falling and not veh.on_ground
-            return np.array([0.0, 0.0, GRAVITY_MPS2]) if self.falling else np.zeros(3)
+            return FALL3 if self.falling else ZERO3
         b = self.mode.behaviour
         auto = self.auto
         if b == P.OFFBOARD:
@@ -194,10 +195,10 @@ class FlightController:
         if b == P.ALTCTL:
             return auto.altctl_accel(dt_s)
         if b == P.STAB:
-            return np.zeros(3)
+            return ZERO3
         return auto.hold_accel(dt_s)
 
-    def _offboard_accel(self, t_s: float, dt_s: float) -> np.ndarray:
+    def _offboard_accel(self, t_s: float, dt_s: float) -> Vec3:
         veh = self.vehicle
         age_s = t_s - self.setpoint_t_s
         if self.persona.setpoint_loss_failsafe and age_s > self.params["COM_OF_LOSS_T"]:
@@ -214,9 +215,9 @@ class FlightController:
                     )
                     self.auto.start_hold()
                 return self.auto.hold_accel(dt_s)
-        return self.ctl.track(sp, veh, dt_s, False)
+        return self.ctl.accel(sp, veh, dt_s, False)
 
-    def _offboard_lost(self, t_s: float, age_s: float, dt_s: float) -> np.ndarray:
+    def _offboard_lost(self, t_s: float, age_s: float, dt_s: float) -> Vec3:
         """PX4's offboard-loss failsafe by COM_OBL_RC_ACT (see failsafe.py)."""
         self.failsafes += 1
         act = offboard_loss_action(self.params["COM_OBL_RC_ACT"], self.rc_present)
@@ -233,14 +234,15 @@ class FlightController:
 
     def _update_landed(self, t_s: float) -> None:
         veh = self.vehicle
-        landed = veh.on_ground and float(np.linalg.norm(veh.vel_ned_mps)) < LANDED_SPEED_MPS
+        on_ground = veh.on_ground
+        landed = on_ground and norm_lt(LANDED_SPEED_MPS, *veh.vel3)
         if landed and not self.landed:
             self._landed_t_s = t_s
             if self._airborne_since_arm or self.mode.behaviour == P.LAND:
                 self._emit("landed", mav2.MAV_SEVERITY_INFO)
         elif not landed and self.landed:
             self._landed_t_s = None
-        if not veh.on_ground:
+        if not on_ground:
             self._airborne_since_arm = True
         self.landed = landed
         if self.armed and landed and self._landed_t_s is not None:

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import select
 import socket
-import struct
 import time
 from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from .fastframe import read_lone
 
 if TYPE_CHECKING:
     from .server import SitlServer
@@ -28,32 +29,20 @@ LOCKSTEP_CMD = mav2.MAV_CMD_USER_1  # 31010
 KEEPALIVE_WALL_S = 0.02  # marker resend while no grant comes (the ground's wait to start)
 IDLE_WALL_S = 0.2  # once granted: how often an idle loop looks at its periodic work
 MAX_GRANT_MS = 2**24  # param1 is a float32: whole milliseconds are exact up to here (4.6 h)
-# a grant alone in its datagram, unsigned, is read without pymavlink's generic parser: it
-# comes once per frame, and its parse was a good part of the SITL's work in lockstep
-_COMMAND_LONG = mav2.MAVLINK_MSG_ID_COMMAND_LONG
-_COMMAND_LONG_LEN = 33  # payload bytes (MAVLink 2 trims trailing zeros)
-_COMMAND_LONG_CRC_EXTRA = mav2.MAVLink_command_long_message.crc_extra
-_COMMAND_LONG_BODY = struct.Struct("<fffffffHBBB")
 _US = (0, 1)  # a grant's target system and component: ours (1/1) or broadcast
 
 
 def read_grant(data: bytes) -> tuple[float, int, int] | None:
     """(until_ms, sender sysid, compid) if `data` is exactly one valid unsigned MAVLink 2
-    grant to us (length, CRC, command, target checked); None for anything else."""
-    n = len(data)
-    if n < 12 or data[0] != 0xFD or data[2] != 0 or n != 12 + data[1]:
+    grant to us (length, CRC, command, target checked); None for anything else. A grant
+    comes once per frame: it is read without pymavlink's generic parser (fastframe.py)."""
+    frame = read_lone(data, mav2.MAVLink_command_long_message)
+    if frame is None:
         return None
-    if data[7] | data[8] << 8 | data[9] << 16 != _COMMAND_LONG or data[1] > _COMMAND_LONG_LEN:
-        return None
-    crc = mav2.x25crc(data[1:n - 2])
-    crc.accumulate(bytes((_COMMAND_LONG_CRC_EXTRA,)))
-    if crc.crc != data[n - 2] | data[n - 1] << 8:
-        return None
-    until, *_, command, target_system, target_component, _confirmation = \
-        _COMMAND_LONG_BODY.unpack(data[10:n - 2].ljust(_COMMAND_LONG_LEN, b"\0"))
+    (until, *_, command, target_system, target_component, _confirmation), sysid, compid = frame
     if command != LOCKSTEP_CMD or target_system not in _US or target_component not in _US:
         return None
-    return until, data[5], data[6]
+    return until, sysid, compid
 
 
 def tick_ms(physics_hz: float) -> int:

@@ -7,6 +7,7 @@ The flight controller (autopilot.py) decides which mode runs.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
@@ -14,6 +15,7 @@ import numpy as np
 from . import persona as P
 from .params import Params
 from .tracking import Setpoint
+from .vec import Vec3, norm_lt
 from .vehicle import VehicleModel
 
 REST_SPEED_MPS = 0.02
@@ -22,13 +24,13 @@ RTL_TOL_M = 0.2
 
 
 class Controller(Protocol):
+    """The vehicle's tracking law, on floats (the physics tick's form)."""
+
     def reset(self) -> None: ...
 
-    def track(
-        self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False
-    ) -> np.ndarray: ...
+    def accel(self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False) -> Vec3: ...
 
-    def brake(self, veh: VehicleModel, dt_s: float) -> np.ndarray: ...
+    def brake_accel(self, veh: VehicleModel, dt_s: float) -> Vec3: ...
 
 
 class AutoModes:
@@ -42,6 +44,8 @@ class AutoModes:
         self._braking = False
         self._takeoff_d_m = 0.0
         self._rtl_d_m = 0.0
+        # setpoints built from the hold target, kept while it and their parameter stay
+        self._derived: tuple[str, Setpoint | None, float, Setpoint] | None = None
 
     def enter(self, behaviour: str) -> None:
         """Set the new mode's target from where the vehicle is now."""
@@ -70,67 +74,77 @@ class AutoModes:
 
     def takeoff_done(self) -> bool:
         veh = self.vehicle
-        return bool(
-            abs(veh.pos_ned_m[2] - self._takeoff_d_m) < TAKEOFF_TOL_M
-            and abs(veh.vel_ned_mps[2]) < 0.1
-        )
+        return abs(veh.pos3[2] - self._takeoff_d_m) < TAKEOFF_TOL_M and abs(veh.vel3[2]) < 0.1
 
-    def _track(self, sp: Setpoint, dt_s: float) -> np.ndarray:
-        return self.ctl.track(sp, self.vehicle, dt_s, True)
+    def _track(self, sp: Setpoint, dt_s: float) -> Vec3:
+        return self.ctl.accel(sp, self.vehicle, dt_s, True)
 
-    def hold_accel(self, dt_s: float) -> np.ndarray:
+    def _derived_setpoint(self, kind: str, value: float, build: Callable[[], Setpoint]
+                          ) -> Setpoint:
+        """The setpoint `build` makes from the hold target (and `value`), built once for
+        them rather than every physics step."""
+        d = self._derived
+        if d is None or d[0] != kind or d[1] is not self.hold or d[2] != value:
+            d = self._derived = (kind, self.hold, value, build())
+        return d[3]
+
+    def hold_accel(self, dt_s: float) -> Vec3:
         veh = self.vehicle
         if self._braking:
-            if float(np.max(np.abs(veh.vel_ned_mps))) > REST_SPEED_MPS:
-                return self.ctl.brake(veh, dt_s)
+            if max(abs(v) for v in veh.vel3) > REST_SPEED_MPS:
+                return self.ctl.brake_accel(veh, dt_s)
             self._braking = False
-            self.hold = Setpoint.hold(veh.pos_ned_m.copy())
+            self.hold = Setpoint.hold(veh.pos_ned_m)
         if self.hold is None:
-            self.hold = Setpoint.hold(veh.pos_ned_m.copy())
+            self.hold = Setpoint.hold(veh.pos_ned_m)
         return self._track(self.hold, dt_s)
 
-    def takeoff_accel(self, dt_s: float) -> np.ndarray:
+    def takeoff_accel(self, dt_s: float) -> Vec3:
         if self.hold is None:
             self.start_takeoff(-self._takeoff_d_m)
         assert self.hold is not None
         return self._track(self.hold, dt_s)
 
-    def land_accel(self, dt_s: float) -> np.ndarray:
+    def land_accel(self, dt_s: float) -> Vec3:
         veh = self.vehicle
         if self.hold is None:
-            self.hold = Setpoint.hold(np.array([*veh.pos_ned_m[:2], 0.0]))
-        sp = Setpoint(
-            self.hold.pos_ned_m,
-            np.array([0.0, 0.0, self.params["MPC_LAND_SPEED"]]),
+            self.hold = Setpoint.hold(np.array([*veh.pos3[:2], 0.0]))
+        hold, speed = self.hold, self.params["MPC_LAND_SPEED"]
+        sp = self._derived_setpoint("land", speed, lambda: Setpoint(
+            hold.pos_ned_m,
+            np.array([0.0, 0.0, speed]),
             np.zeros(3),
             np.array([True, True, False]),
             np.array([False, False, True]),
             np.zeros(3, bool),
-        )
+        ))
         return self._track(sp, dt_s)
 
     def rtl_home(self) -> bool:
         """Return has climbed and reached home at rest: time to land."""
-        veh = self.vehicle
-        return bool(
-            veh.pos_ned_m[2] <= self._rtl_d_m + RTL_TOL_M
-            and float(np.linalg.norm(veh.pos_ned_m[:2])) < RTL_TOL_M
-            and float(np.linalg.norm(veh.vel_ned_mps)) < 0.1
-        )
+        n, e, d = self.vehicle.pos3
+        return (d <= self._rtl_d_m + RTL_TOL_M and norm_lt(RTL_TOL_M, n, e)
+                and norm_lt(0.1, *self.vehicle.vel3))
 
-    def rtl_accel(self, dt_s: float) -> np.ndarray:
+    def rtl_accel(self, dt_s: float) -> Vec3:
         veh = self.vehicle
-        if veh.pos_ned_m[2] > self._rtl_d_m + RTL_TOL_M:  # still climbing: hold north/east
+        if veh.pos3[2] > self._rtl_d_m + RTL_TOL_M:  # still climbing: hold north/east
             if self.hold is None:
-                self.hold = Setpoint.hold(np.array([*veh.pos_ned_m[:2], self._rtl_d_m]))
+                self.hold = Setpoint.hold(np.array([*veh.pos3[:2], self._rtl_d_m]))
             return self._track(self.hold, dt_s)
-        return self._track(Setpoint.hold(np.array([0.0, 0.0, self._rtl_d_m])), dt_s)
+        rtl_d_m = self._rtl_d_m
+        return self._track(self._derived_setpoint(
+            "home", rtl_d_m, lambda: Setpoint.hold(np.array([0.0, 0.0, rtl_d_m]))), dt_s)
 
-    def altctl_accel(self, dt_s: float) -> np.ndarray:
+    def altctl_accel(self, dt_s: float) -> Vec3:
         """Altitude with centred sticks: hold the height, no horizontal control (coast)."""
         if self.hold is None:
-            self.hold = Setpoint.hold(self.vehicle.pos_ned_m.copy())
-        z = np.zeros(3)
-        axes = np.array([False, False, True])
-        sp = Setpoint(self.hold.pos_ned_m, z, z, axes, np.zeros(3, bool), np.zeros(3, bool))
-        return self._track(sp, dt_s)
+            self.hold = Setpoint.hold(self.vehicle.pos_ned_m)
+        hold = self.hold
+
+        def build() -> Setpoint:
+            z = np.zeros(3)
+            axes = np.array([False, False, True])
+            return Setpoint(hold.pos_ned_m, z, z, axes, np.zeros(3, bool), np.zeros(3, bool))
+
+        return self._track(self._derived_setpoint("altctl", 0.0, build), dt_s)

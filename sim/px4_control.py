@@ -21,35 +21,33 @@ import math
 import numpy as np
 
 from .params import Params
-from .tracking import Setpoint
-from .vehicle import GROUND_D_M, VehicleModel
+from .tracking import Setpoint, Terms
+from .vec import ZERO3, Vec3, norm_le, norm_limited, norm_lt
+from .vehicle import VehicleModel
 
 GRAVITY_MPS2 = 9.80665
-
-
-def _norm_limited(v: np.ndarray, limit: float) -> np.ndarray:
-    n = float(np.linalg.norm(v))
-    return v if n <= limit or n == 0.0 else v * (limit / n)
-
-
-def _constrain_xy(v_pos: np.ndarray, v_ff: np.ndarray, limit: float) -> np.ndarray:
-    """PX4 ControlMath::constrainXY: keep the position part, fill with the feed-forward."""
-    total = v_pos + v_ff
-    if float(np.linalg.norm(total)) <= limit:
-        return total
-    if float(np.linalg.norm(v_pos)) >= limit:
-        return _norm_limited(v_pos, limit)
-    # largest s in [0, 1] with |v_pos + s v_ff| = limit
-    a = float(v_ff @ v_ff)
-    b = 2.0 * float(v_pos @ v_ff)
-    c = float(v_pos @ v_pos) - limit * limit
-    s = (-b + math.sqrt(max(b * b - 4.0 * a * c, 0.0))) / (2.0 * a)
-    return v_pos + s * v_ff
 
 
 def tilt_accel_limit_mps2(tilt_max_deg: float, acc_down_mps2: float) -> float:
     """Horizontal acceleration the tilt limit allows at vertical acceleration ``acc_down``."""
     return max(GRAVITY_MPS2 - acc_down_mps2, 0.0) * math.tan(math.radians(tilt_max_deg))
+
+
+def _constrain_xy(pn: float, pe: float, fn: float, fe: float, limit: float) -> tuple[float, float]:
+    """PX4 ControlMath::constrainXY on (position part, feed-forward): keep the position
+    part, fill with the feed-forward."""
+    tn, te = pn + fn, pe + fe
+    if norm_le(limit, tn, te):
+        return tn, te
+    if not norm_lt(limit, pn, pe):
+        return norm_limited(pn, pe, limit)
+    # largest s in [0, 1] with |v_pos + s v_ff| = limit (the dot products as numpy's)
+    v_pos, v_ff = np.array((pn, pe)), np.array((fn, fe))
+    a = float(v_ff @ v_ff)
+    b = 2.0 * float(v_pos @ v_ff)
+    c = float(v_pos @ v_pos) - limit * limit
+    s = (-b + math.sqrt(max(b * b - 4.0 * a * c, 0.0))) / (2.0 * a)
+    return pn + s * fn, pe + s * fe
 
 
 class Px4Vehicle(VehicleModel):
@@ -62,99 +60,119 @@ class Px4Vehicle(VehicleModel):
         super().__init__(start_ned_m, params.limits)
         self.params = params
 
-    def clip_command(self, acc_cmd_mps2: np.ndarray) -> np.ndarray:
+    def clip3(self, acc: Vec3) -> Vec3:
         lim = self.limits
-        out = np.array(acc_cmd_mps2, dtype=float)
-        out[2] = min(max(out[2], -lim.accel_max_up_mps2), lim.accel_max_down_mps2)
-        out[:2] = _norm_limited(out[:2], tilt_accel_limit_mps2(lim.tilt_max_deg, out[2]))
-        return out
+        d = min(max(acc[2], -lim.accel_max_up_mps2), lim.accel_max_down_mps2)
+        n, e = norm_limited(acc[0], acc[1], tilt_accel_limit_mps2(lim.tilt_max_deg, d))
+        return (n, e, d)
 
-    def step(self, acc_mps2: np.ndarray, dt_s: float, armed: bool) -> None:
+    def advance(self, acc: Vec3, dt_s: float, armed: bool) -> None:
         if not armed and self.on_ground:
-            self.vel_ned_mps[:] = 0.0
-            self.acc_ned_mps2[:] = 0.0
+            self.vel3 = self.acc3 = ZERO3
             return
-        a = np.array(acc_mps2, dtype=float)
+        an, ae, ad = acc
         roll_p = self.params["MC_ROLL_P"]
         if roll_p > 0.0:
             alpha = 1.0 - math.exp(-dt_s * roll_p)
-            a[:2] = self.acc_ned_mps2[:2] + alpha * (a[:2] - self.acc_ned_mps2[:2])
-        if self.on_ground and a[2] > 0.0:
-            a[2] = 0.0
-        v = self.vel_ned_mps
-        self.pos_ned_m = self.pos_ned_m + v * dt_s + 0.5 * a * dt_s * dt_s
-        self.vel_ned_mps = v + a * dt_s
-        self.acc_ned_mps2 = a
-        if self.pos_ned_m[2] > GROUND_D_M:
-            self.pos_ned_m[2] = GROUND_D_M
-            self.vel_ned_mps[2] = min(self.vel_ned_mps[2], 0.0)
+            pn, pe, _ = self.acc3
+            an = pn + alpha * (an - pn)
+            ae = pe + alpha * (ae - pe)
+        if self.on_ground and ad > 0.0:
+            ad = 0.0
+        self._integrate(an, ae, ad, dt_s)
 
 
 class Px4PositionController:
-    """PositionControl.cpp's cascade; keeps the velocity integrator between steps."""
+    """PositionControl.cpp's cascade; keeps the velocity integrator between steps.
+
+    ``accel`` / ``brake_accel`` (floats) are what the physics tick calls; ``track``, ``brake``
+    and ``velocity_setpoint`` are the same on numpy arrays.
+    """
 
     def __init__(self, params: Params) -> None:
         self.params = params
-        self._vel_int = np.zeros(3)
-        self._gains_at: tuple[int, tuple[np.ndarray, ...]] | None = None
+        self._vel_int = [0.0, 0.0, 0.0]
+        self._gains_at: tuple[int, tuple[float, ...]] | None = None
 
     def reset(self) -> None:
-        self._vel_int = np.zeros(3)
+        self._vel_int = [0.0, 0.0, 0.0]
 
-    def _gains(self) -> tuple[np.ndarray, ...]:
-        """(pos_p, vel_p, vel_i, vel_d) per axis, rebuilt only when a parameter changed (they
-        are read twice per physics step; never modified in place)."""
+    def _gains(self) -> tuple[float, ...]:
+        """(pos_p, vel_p, vel_i, vel_d), each horizontal then vertical, rebuilt only when a
+        parameter changed."""
         p = self.params
         if self._gains_at is not None and self._gains_at[0] == p.revision:
             return self._gains_at[1]
-        pos_p = np.array([p["MPC_XY_P"], p["MPC_XY_P"], p["MPC_Z_P"]])
-        vel_p = np.array([p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_P_ACC"], p["MPC_Z_VEL_P_ACC"]])
-        vel_i = np.array([p["MPC_XY_VEL_I_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_Z_VEL_I_ACC"]])
-        vel_d = np.array([p["MPC_XY_VEL_D_ACC"], p["MPC_XY_VEL_D_ACC"], p["MPC_Z_VEL_D_ACC"]])
-        self._gains_at = (p.revision, (pos_p, vel_p, vel_i, vel_d))
-        return self._gains_at[1]
+        gains = tuple(p[name] for name in (
+            "MPC_XY_P", "MPC_Z_P", "MPC_XY_VEL_P_ACC", "MPC_Z_VEL_P_ACC",
+            "MPC_XY_VEL_I_ACC", "MPC_Z_VEL_I_ACC", "MPC_XY_VEL_D_ACC", "MPC_Z_VEL_D_ACC"))
+        self._gains_at = (p.revision, gains)
+        return gains
 
     def velocity_setpoint(self, sp: Setpoint, veh: VehicleModel, auto: bool) -> np.ndarray:
         """PositionControl::_positionControl: P on position + v_ff, limited (xy as a norm)."""
+        return np.array(self._velocity_setpoint(sp.terms, veh, auto))
+
+    def _velocity_setpoint(self, t: Terms, veh: VehicleModel, auto: bool) -> Vec3:
         lim = veh.limits
-        pos_p = self._gains()[0]
-        v_pos = np.where(sp.use_pos, (sp.pos_ned_m - veh.pos_ned_m) * pos_p, 0.0)
-        v_ff = np.where(sp.use_vel, sp.vel_ned_mps, 0.0)
+        xy_p, z_p = self._gains()[:2]
+        (sn, se, sd), (un, ue, ud) = t.pos, t.use_pos
+        n, e, d = veh.pos3
+        pn = (sn - n) * xy_p if un else 0.0
+        pe = (se - e) * xy_p if ue else 0.0
+        pd = (sd - d) * z_p if ud else 0.0
+        (fn, fe, fd), (wn, we, wd) = t.vel, t.use_vel
+        fn, fe, fd = (fn if wn else 0.0), (fe if we else 0.0), (fd if wd else 0.0)
         v_xy_max = lim.speed_max_xy_mps
         if auto:
             v_xy_max = min(v_xy_max, self.params["MPC_XY_CRUISE"])
-        v_sp = np.empty(3)
-        v_sp[:2] = _constrain_xy(v_pos[:2], v_ff[:2], v_xy_max)
-        v_sp[2] = min(max(v_pos[2] + v_ff[2], -lim.speed_max_up_mps), lim.speed_max_down_mps)
-        return v_sp
+        vn, ve = _constrain_xy(pn, pe, fn, fe, v_xy_max)
+        return (vn, ve, min(max(pd + fd, -lim.speed_max_up_mps), lim.speed_max_down_mps))
 
     def track(self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False) -> np.ndarray:
         """Commanded acceleration (NED, m/s^2) for one physics step."""
+        return np.array(self.accel(sp, veh, dt_s, auto))
+
+    def accel(self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False) -> Vec3:
+        """track() on floats: the velocity PID, its limits and anti-windup."""
         lim = veh.limits
-        _, vel_p, vel_i, vel_d = self._gains()
-        has_v = sp.use_pos | sp.use_vel
-        v_sp = self.velocity_setpoint(sp, veh, auto)
-        self._vel_int[2] = min(max(self._vel_int[2], -GRAVITY_MPS2), GRAVITY_MPS2)
-        vel_err = np.where(has_v, v_sp - veh.vel_ned_mps, 0.0)
-        acc_pid = vel_err * vel_p + self._vel_int - veh.acc_ned_mps2 * vel_d
-        acc = np.where(sp.use_acc, sp.acc_ned_mps2, 0.0) + np.where(has_v, acc_pid, 0.0)
+        _, _, p_xy, p_z, i_xy, i_z, d_xy, d_z = self._gains()
+        t = sp.terms
+        sn, se, sd = self._velocity_setpoint(t, veh, auto)
+        hn, he, hd = (p or v for p, v in zip(t.use_pos, t.use_vel, strict=True))
+        vi = self._vel_int
+        vi[2] = min(max(vi[2], -GRAVITY_MPS2), GRAVITY_MPS2)
+        vn, ve, vd = veh.vel3
+        en, ee, ed = (sn - vn if hn else 0.0), (se - ve if he else 0.0), (sd - vd if hd else 0.0)
+        mn, me, md = veh.acc3
+        (fn, fe, fd), (un, ue, ud) = t.acc, t.use_acc
+        an = (fn if un else 0.0) + ((en * p_xy + vi[0] - mn * d_xy) if hn else 0.0)
+        ae = (fe if ue else 0.0) + ((ee * p_xy + vi[1] - me * d_xy) if he else 0.0)
+        ad = (fd if ud else 0.0) + ((ed * p_z + vi[2] - md * d_z) if hd else 0.0)
         # vertical: MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX; stop integrating into the saturation
-        acc_z = min(max(acc[2], -lim.accel_max_up_mps2), lim.accel_max_down_mps2)
-        if acc_z != acc[2] and vel_err[2] * (acc[2] - acc_z) > 0.0:
-            vel_err[2] = 0.0
-        acc[2] = acc_z
+        acc_z = min(max(ad, -lim.accel_max_up_mps2), lim.accel_max_down_mps2)
+        if acc_z != ad and ed * (ad - acc_z) > 0.0:
+            ed = 0.0
         a_xy_max = tilt_accel_limit_mps2(lim.tilt_max_deg, acc_z)
         if auto:
             a_xy_max = min(a_xy_max, lim.accel_max_xy_mps2)
-        acc_xy = _norm_limited(acc[:2], a_xy_max)
+        xn, xe = norm_limited(an, ae, a_xy_max)
         # PX4's tracking anti-windup on the horizontal integrator
-        vel_err[:2] -= (2.0 / vel_p[0]) * (acc[:2] - acc_xy)
-        acc[:2] = acc_xy
-        self._vel_int += np.where(has_v, vel_err * vel_i * dt_s, 0.0)
-        return acc
+        k = 2.0 / p_xy
+        en -= k * (an - xn)
+        ee -= k * (ae - xe)
+        vi[0] += en * i_xy * dt_s if hn else 0.0
+        vi[1] += ee * i_xy * dt_s if he else 0.0
+        vi[2] += ed * i_z * dt_s if hd else 0.0
+        return (xn, xe, acc_z)
 
     def brake(self, veh: VehicleModel, dt_s: float) -> np.ndarray:
         """Hold's entry: drive the velocity to zero within the auto-mode limits."""
-        z = np.zeros(3)
-        off, on = np.zeros(3, bool), np.ones(3, bool)
-        return self.track(Setpoint(z, z, z, off, on, off), veh, dt_s, auto=True)
+        return np.array(self.brake_accel(veh, dt_s))
+
+    def brake_accel(self, veh: VehicleModel, dt_s: float) -> Vec3:
+        return self.accel(_BRAKE, veh, dt_s, auto=True)
+
+
+_BRAKE = Setpoint(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3, bool), np.ones(3, bool),
+                  np.zeros(3, bool))

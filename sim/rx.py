@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from . import signing
 from .commander import CommandOutcome
+from .fastframe import read_lone
 from .lockstep import LOCKSTEP_CMD
 from .tracking import SetpointError, parse_local_ned
 
@@ -23,6 +24,7 @@ SYSID = 1
 COMPID = 1
 UNSIGNED_OK = (mav2.MAVLINK_MSG_ID_HEARTBEAT, mav2.MAVLINK_MSG_ID_RADIO_STATUS)
 STATUSTEXT_PERIOD_S = 5.0
+_SETPOINT = mav2.MAVLink_set_position_target_local_ned_message
 # MAVLink FTP payload codes (mavlink.io/en/services/ftp.html; not in the dialect)
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
@@ -80,6 +82,8 @@ class RxHandler:
     def datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         srv = self.srv
         srv.count("rx_datagrams")
+        if self._verifier is None and self._lone_setpoint(data, addr):
+            return
         self._reset_parser()
         try:
             msgs = self._mav.parse_buffer(data) or []
@@ -94,6 +98,26 @@ class RxHandler:
             except Exception:  # noqa: BLE001
                 srv.count("malformed")
                 self._reject_text("malformed")
+
+    def _lone_setpoint(self, data: bytes, addr: tuple[str, int]) -> bool:
+        """A datagram that is one valid unsigned setpoint frame (the ground's stream, one
+        per lockstep frame), handled as the generic path would, without pymavlink's parser
+        (fastframe.py). False for anything else, untouched."""
+        frame = read_lone(data, _SETPOINT)
+        if frame is None:
+            return False
+        (_t, x, y, z, vx, vy, vz, afx, afy, afz, yaw, _rate, type_mask, target_system,
+         target_component, coordinate_frame), _sysid, _compid = frame
+        srv = self.srv
+        srv.count("rx_frames")
+        srv.learn_peer(addr)
+        try:
+            self._setpoint_fields(target_system, target_component, type_mask, coordinate_frame,
+                                  (x, y, z), (vx, vy, vz), (afx, afy, afz), yaw)
+        except Exception:  # noqa: BLE001 - as the generic path: never stop the vehicle
+            srv.count("malformed")
+            self._reject_text("malformed")
+        return True
 
     def _message(self, msg: mav2.MAVLink_message, addr: tuple[str, int]) -> None:
         srv = self.srv
@@ -183,18 +207,26 @@ class RxHandler:
         self._ack(msg, msg.command, outcome, addr)
 
     def _setpoint(self, msg, addr) -> None:
-        if not self._for_us(msg.target_system, msg.target_component):
+        self._setpoint_fields(msg.target_system, msg.target_component, msg.type_mask,
+                              msg.coordinate_frame, (msg.x, msg.y, msg.z),
+                              (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw)
+
+    def _setpoint_fields(
+        self,
+        target_system: int,
+        target_component: int,
+        type_mask: int,
+        frame: int,
+        pos: tuple[float, float, float],
+        vel: tuple[float, float, float],
+        acc: tuple[float, float, float],
+        yaw: float,
+    ) -> None:
+        if not self._for_us(target_system, target_component):
             return
         srv = self.srv
         try:
-            sp = parse_local_ned(
-                msg.type_mask,
-                msg.coordinate_frame,
-                (msg.x, msg.y, msg.z),
-                (msg.vx, msg.vy, msg.vz),
-                (msg.afx, msg.afy, msg.afz),
-                msg.yaw,
-            )
+            sp = parse_local_ned(type_mask, frame, pos, vel, acc, yaw)
         except SetpointError as exc:
             srv.count("bad_setpoint")
             self._reject_text(str(exc)[:30])

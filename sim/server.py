@@ -7,14 +7,13 @@ steps. The vehicle sends first (to its targets) and answers whoever talks to it.
 
 from __future__ import annotations
 
-import csv
 import select
 import socket
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TextIO
+from typing import TextIO
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -25,6 +24,7 @@ from .clock import ScaledClock
 from .commander import Commander
 from .config import SitlConfig
 from .disturbances import Disturbances
+from .fastframe import Framer
 from .lockstep import LockstepLoop
 from .params import Params
 from .persona import PERSONAS
@@ -40,6 +40,9 @@ LINK_RATES = ("px4", "compat")
 MAX_CATCHUP_STEPS = 64
 MAX_DATAGRAMS_PER_WAKE = 256
 MAX_PEERS = 16
+# the truth CSV (as the csv module wrote it: no field needs quoting, CRLF line ends)
+TRUTH_HEADER = "t_s,n,e,d,vn,ve,vd,armed,mode\r\n"
+TRUTH_ROW = "%.4f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%d,%s\r\n"
 
 
 @dataclass(frozen=True)
@@ -103,11 +106,13 @@ class SitlServer:
         self.clock_slips = 0
         self._capture = _Capture()
         self._tx = mav2.MAVLink(self._capture, srcSystem=1, srcComponent=1)
+        self._framer: Framer | None = Framer(self._tx)  # pymavlink's frames, packed faster
         if config.signing_key is not None:
             self._tx.signing.secret_key = config.signing_key
             self._tx.signing.sign_outgoing = True
             self._tx.signing.link_id = 0
             self._tx.signing.timestamp = signing.signing_timestamp_now()
+            self._framer = None  # signed frames: pymavlink's own packer
         px4_vehicle = config.vehicle == "px4"
         self.params = Params(config.limits, px4_vehicle, config.params)
         self.vehicle: VehicleModel
@@ -153,7 +158,6 @@ class SitlServer:
             self._sock.close()
             raise
         self._truth_file: TextIO | None = None
-        self._truth_writer: Any = None  # a csv writer (its type is private to _csv)
         self._truth_k = 0  # index of the next truth row, at k / truth_hz vehicle seconds
         self._last_flush_wall = 0.0
         self._last_counters_wall = 0.0
@@ -183,8 +187,8 @@ class SitlServer:
         with self._lock:
             return TruthState(
                 self._t_s,
-                self.vehicle.pos_ned_m.copy(),
-                self.vehicle.vel_ned_mps.copy(),
+                self.vehicle.pos_ned_m,
+                self.vehicle.vel_ned_mps,
                 self.fc.armed,
                 self.fc.mode.name,
                 self.fc.landed,
@@ -291,8 +295,10 @@ class SitlServer:
         dests: list[tuple[str, int]] | None = None,
     ) -> None:
         """Send to one address, to ``dests``, or to every target and peer when both are None."""
-        self._tx.send(msg)
-        buf = self._capture.buf
+        buf = self._framer.pack(msg) if self._framer is not None else None
+        if buf is None:
+            self._tx.send(msg)
+            buf = self._capture.buf
         if dests is None:
             dests = [addr] if addr is not None else self._targets + list(self._peers)
         for d in dests:
@@ -316,31 +322,28 @@ class SitlServer:
         if self.config.truth_csv is None or self._truth_file is not None:
             return
         self._truth_file = open(self.config.truth_csv, "w", newline="")  # noqa: SIM115
-        self._truth_writer = csv.writer(self._truth_file)
-        self._truth_writer.writerow(["t_s", "n", "e", "d", "vn", "ve", "vd", "armed", "mode"])
+        self._truth_file.write(TRUTH_HEADER)
         self._write_truth()
 
     def _write_truth(self) -> None:
-        if self._truth_writer is None or self._t_s + 1e-9 < self._truth_k / self.config.truth_hz:
+        if self._truth_file is None or self._t_s + 1e-9 < self._truth_k / self.config.truth_hz:
             return
-        p, v = self.vehicle.pos_ned_m, self.vehicle.vel_ned_mps
-        self._truth_writer.writerow(
-            [f"{self._t_s:.4f}"]
-            + [f"{x:.5f}" for x in (*p, *v)]
-            + [int(self.fc.armed), self.fc.mode.name]
-        )
+        fc = self.fc
+        self._truth_file.write(TRUTH_ROW % (self._t_s, *self.vehicle.pos3, *self.vehicle.vel3,
+                                            fc.armed, fc.mode.name))
         self._truth_k += 1
 
     def _physics_step(self) -> None:
         dt = self._dt_s
-        cmd = self.fc.update(self._t_s, dt)
-        if not self.fc.falling:  # a stopped-motor fall is not limited by the controller
-            cmd = self.vehicle.clip_command(cmd)
-        acc = self.disturbances.lagged(cmd, dt)
-        dist = self.disturbances.accel_mps2(dt)
-        if dist is not None and self.fc.armed and not self.vehicle.on_ground:
-            acc = acc + dist
-        self.vehicle.step(acc, dt, self.fc.armed)
+        fc, veh, dist = self.fc, self.vehicle, self.disturbances
+        cmd = fc.update(self._t_s, dt)
+        if not fc.falling:  # a stopped-motor fall is not limited by the controller
+            cmd = veh.clip3(cmd)
+        acc = dist.lagged3(cmd, dt)
+        d = dist.accel3(dt)
+        if d is not None and fc.armed and not veh.on_ground:
+            acc = (acc[0] + d[0], acc[1] + d[1], acc[2] + d[2])
+        veh.advance(acc, dt, fc.armed)
         self.physics_steps += 1
         if self.lockstep is not None:  # exact: whole ticks of whole milliseconds
             self._t_s = self.physics_steps * self.lockstep.tick_ms / 1000.0

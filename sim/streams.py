@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from .autopilot import FlightController
 from .disturbances import Disturbances
 from .persona import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED
+from .vec import ZERO3, Vec3, norm
 
 EARTH_RADIUS_M = 6378137.0
 GRAVITY_MPS2 = 9.80665
@@ -94,6 +94,7 @@ class StreamSchedule:
         self._defaults_hz = LINK_RATES_HZ[mode]
         self._interval_s = {mid: 1.0 / hz for mid, hz in self._defaults_hz.items()}
         self._next_s = dict.fromkeys(self._interval_s, 0.0)
+        self._soonest_s = 0.0  # min(_next_s): before it nothing is due
 
     def can_build(self, msgid: int) -> bool:
         return msgid in self._defaults_hz or msgid in ON_REQUEST
@@ -105,13 +106,14 @@ class StreamSchedule:
         if interval_us < 0:
             self._interval_s.pop(msgid, None)
             self._next_s.pop(msgid, None)
-            return True
-        if interval_us == 0:
-            interval_s = 1.0 / self._defaults_hz[msgid]
         else:
-            interval_s = max(interval_us * 1e-6, 1e-3)
-        self._interval_s[msgid] = interval_s
-        self._next_s[msgid] = t_s
+            if interval_us == 0:
+                interval_s = 1.0 / self._defaults_hz[msgid]
+            else:
+                interval_s = max(interval_us * 1e-6, 1e-3)
+            self._interval_s[msgid] = interval_s
+            self._next_s[msgid] = t_s
+        self._soonest_s = min(self._next_s.values(), default=math.inf)
         return True
 
     def interval_us(self, msgid: int) -> int:
@@ -119,6 +121,8 @@ class StreamSchedule:
         return -1 if iv is None else int(round(iv * 1e6))
 
     def due(self, t_s: float) -> list[int]:
+        if t_s < self._soonest_s:
+            return []
         out = []
         for mid, nxt in self._next_s.items():
             if t_s >= nxt:
@@ -128,6 +132,7 @@ class StreamSchedule:
                 # machine wakes the loop late); skip ahead rather than burst after a stall
                 late = t_s - nxt < CATCH_UP_BEATS * iv
                 self._next_s[mid] = nxt + iv if late else t_s + iv
+        self._soonest_s = min(self._next_s.values(), default=math.inf)
         return out
 
 
@@ -145,6 +150,7 @@ class MessageFactory:
         self.fc = fc
         self.dist = disturbances
         self.home_lat_deg, self.home_lon_deg, self.home_alt_m = home
+        self._cos_lat0 = math.cos(math.radians(self.home_lat_deg))
 
     def heartbeat(self) -> mav2.MAVLink_message:
         fc = self.fc
@@ -154,10 +160,9 @@ class MessageFactory:
             mav2.MAV_TYPE_QUADROTOR, fc.persona.autopilot, base, fc.mode.custom_mode, state
         )
 
-    def _latlon(self, pos_ned_m: np.ndarray) -> tuple[int, int, int]:
-        lat0 = math.radians(self.home_lat_deg)
+    def _latlon(self, pos_ned_m: Vec3) -> tuple[int, int, int]:
         lat = self.home_lat_deg + math.degrees(pos_ned_m[0] / EARTH_RADIUS_M)
-        lon = self.home_lon_deg + math.degrees(pos_ned_m[1] / (EARTH_RADIUS_M * math.cos(lat0)))
+        lon = self.home_lon_deg + math.degrees(pos_ned_m[1] / (EARTH_RADIUS_M * self._cos_lat0))
         alt_mm = int(round((self.home_alt_m - pos_ned_m[2]) * 1000.0))
         return int(round(lat * 1e7)), int(round(lon * 1e7)), alt_mm
 
@@ -169,22 +174,22 @@ class MessageFactory:
         if msgid == mav2.MAVLINK_MSG_ID_HEARTBEAT:
             return self.heartbeat()
         if msgid == mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            p, v = self.dist.measure(veh.pos_ned_m, veh.vel_ned_mps)
-            return m.local_position_ned_encode(ms, *map(float, p), *map(float, v))
+            p, v = self.dist.measure3(veh.pos3, veh.vel3)
+            return m.local_position_ned_encode(ms, *p, *v)
         if msgid == mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            p, v = self.dist.measure(veh.pos_ned_m, veh.vel_ned_mps)
+            p, v = self.dist.measure3(veh.pos3, veh.vel3)
             lat, lon, alt = self._latlon(p)
             rel = int(round(-p[2] * 1000.0))
             vc = [int(round(x * 100.0)) for x in v]
             return m.global_position_int_encode(ms, lat, lon, alt, rel, *vc, 0)
         if msgid == mav2.MAVLINK_MSG_ID_ATTITUDE:
-            a = veh.acc_ned_mps2
-            roll = math.atan2(float(a[1]), GRAVITY_MPS2)
-            pitch = math.atan2(-float(a[0]), GRAVITY_MPS2)
+            a = veh.acc3
+            roll = math.atan2(a[1], GRAVITY_MPS2)
+            pitch = math.atan2(-a[0], GRAVITY_MPS2)
             return m.attitude_encode(ms, roll, pitch, 0.0, 0.0, 0.0, 0.0)
         if msgid == mav2.MAVLINK_MSG_ID_GPS_RAW_INT:
-            lat, lon, alt = self._latlon(veh.pos_ned_m)
-            gs = int(round(float(np.linalg.norm(veh.vel_ned_mps[:2])) * 100.0))
+            lat, lon, alt = self._latlon(veh.pos3)
+            gs = int(round(norm(*veh.vel3[:2]) * 100.0))
             return m.gps_raw_int_encode(
                 int(t_s * 1e6), mav2.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120, gs, 0, 12
             )
@@ -195,16 +200,14 @@ class MessageFactory:
         if msgid == mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return m.extended_sys_state_encode(mav2.MAV_VTOL_STATE_UNDEFINED, fc.landed_state)
         if msgid == mav2.MAVLINK_MSG_ID_HOME_POSITION:
-            lat, lon, alt = self._latlon(np.zeros(3))
+            lat, lon, alt = self._latlon(ZERO3)
             return m.home_position_encode(
                 lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(t_s * 1e6)
             )
         if msgid == mav2.MAVLINK_MSG_ID_VFR_HUD:
-            ground_mps = float(np.linalg.norm(veh.vel_ned_mps[:2]))
+            ground_mps = norm(*veh.vel3[:2])
             thr = 0 if not fc.armed else 50
-            return m.vfr_hud_encode(
-                ground_mps, ground_mps, 0, thr, float(-veh.pos_ned_m[2]), float(-veh.vel_ned_mps[2])
-            )
+            return m.vfr_hud_encode(ground_mps, ground_mps, 0, thr, -veh.pos3[2], -veh.vel3[2])
         if msgid == mav2.MAVLINK_MSG_ID_BATTERY_STATUS:
             cells = [4050] * 4 + [65535] * 6
             return m.battery_status_encode(0, 0, 0, 2500, cells, -1, -1, -1, 100)

@@ -13,10 +13,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from .vec import Mask3, Vec3, vec3
 from .vehicle import Limits, VehicleModel
 
 FORCE_SET = mav2.POSITION_TARGET_TYPEMASK_FORCE_SET
@@ -33,6 +36,22 @@ ACC_LIMIT_MPS2 = 100.0
 KP_POS_PER_S = 1.0
 KV_VEL_PER_S = 4.0  # 4 * KP: the cascade is critically damped
 BRAKE_FRACTION = 0.8  # of the accel limit, when planning to stop at a position target
+
+
+class Terms(NamedTuple):
+    """A setpoint's terms as floats and bools (what the physics tick reads)."""
+
+    pos: Vec3
+    vel: Vec3
+    acc: Vec3
+    use_pos: Mask3
+    use_vel: Mask3
+    use_acc: Mask3
+
+
+def _mask3(values: np.ndarray) -> Mask3:
+    x, y, z = np.asarray(values, dtype=bool).tolist()
+    return (x, y, z)
 
 
 class SetpointError(ValueError):
@@ -53,7 +72,14 @@ class Setpoint:
 
     @property
     def has_position(self) -> bool:
-        return bool(self.use_pos.any())
+        return any(self.terms.use_pos)
+
+    @cached_property
+    def terms(self) -> Terms:
+        """The terms as floats, read once (a setpoint's arrays are never changed in place)."""
+        return Terms(vec3(self.pos_ned_m), vec3(self.vel_ned_mps), vec3(self.acc_ned_mps2),
+                     _mask3(self.use_pos), _mask3(self.use_vel), _mask3(self.use_acc))
+
 
     @classmethod
     def hold(cls, pos_ned_m: np.ndarray) -> Setpoint:
@@ -63,8 +89,37 @@ class Setpoint:
         return cls(np.array(pos_ned_m, float), z, z, on, off, off)
 
 
-def _bits(type_mask: int, shift: int) -> np.ndarray:
-    return np.array([not (type_mask >> (shift + i)) & 1 for i in range(3)], dtype=bool)
+def _bits(type_mask: int, shift: int) -> Mask3:
+    x, y, z = (not (type_mask >> (shift + i)) & 1 for i in range(3))
+    return (x, y, z)
+
+
+_MASK_BITS = 0x1FF  # the position, velocity and acceleration bits of a type_mask
+_Uses = tuple[tuple[Mask3, Mask3, Mask3], tuple[np.ndarray, np.ndarray, np.ndarray]]
+_masks: dict[int, _Uses] = {}
+
+
+def _uses(type_mask: int) -> _Uses:
+    """(use_pos, use_vel, use_acc) of a type_mask as bools and as arrays, decoded once per
+    mask (at most 512; the arrays are shared, and never changed in place)."""
+    key = type_mask & _MASK_BITS
+    out = _masks.get(key)
+    if out is None:
+        bits = (_bits(key, 0), _bits(key, 3), _bits(key, 6))
+        out = _masks[key] = bits, (np.array(bits[0]), np.array(bits[1]), np.array(bits[2]))
+    return out
+
+
+def _checked(name: str, values: tuple[float, float, float], used: Mask3, limit: float) -> Vec3:
+    """The used values (finite, within ``limit``), zeros for the others."""
+    out = [0.0, 0.0, 0.0]
+    for i in range(3):
+        if used[i]:
+            v = float(values[i])
+            if not (math.isfinite(v) and abs(v) <= limit):
+                raise SetpointError(f"{name} field NaN or out of range")
+            out[i] = v
+    return (out[0], out[1], out[2])
 
 
 def parse_local_ned(
@@ -80,27 +135,21 @@ def parse_local_ned(
         raise SetpointError(f"frame {frame} unsupported (LOCAL_NED, BODY_NED)")
     if type_mask & FORCE_SET:
         raise SetpointError("force setpoints unsupported")
-    use_pos, use_vel, use_acc = _bits(type_mask, 0), _bits(type_mask, 3), _bits(type_mask, 6)
-    if not (use_pos.any() or use_vel.any() or use_acc.any()):
+    (use_pos, use_vel, use_acc), use_arrays = _uses(type_mask)
+    if not (any(use_pos) or any(use_vel) or any(use_acc)):
         raise SetpointError(f"type_mask 0x{type_mask:04X} uses no field")
-    if frame == FRAME_BODY_NED and use_pos.any():
+    if frame == FRAME_BODY_NED and any(use_pos):
         raise SetpointError("BODY_NED position unsupported (velocity/acceleration only)")
-    arrays = []
-    for name, values, used, limit in (
-        ("position", pos, use_pos, POS_LIMIT_M),
-        ("velocity", vel, use_vel, VEL_LIMIT_MPS),
-        ("acceleration", acc, use_acc, ACC_LIMIT_MPS2),
-    ):
-        arr = np.array(values, dtype=float)
-        sel = arr[used]
-        if not np.all(np.isfinite(sel)) or np.any(np.abs(sel) > limit):
-            raise SetpointError(f"{name} field NaN or out of range")
-        arr[~used] = 0.0
-        arrays.append(arr)
+    p = _checked("position", pos, use_pos, POS_LIMIT_M)
+    v = _checked("velocity", vel, use_vel, VEL_LIMIT_MPS)
+    a = _checked("acceleration", acc, use_acc, ACC_LIMIT_MPS2)
     yaw = None
     if not type_mask & IGNORE_YAW and math.isfinite(yaw_rad):
         yaw = float(yaw_rad)
-    return Setpoint(arrays[0], arrays[1], arrays[2], use_pos, use_vel, use_acc, yaw)
+    up, uv, ua = use_arrays
+    sp = Setpoint(np.array(p), np.array(v), np.array(a), up, uv, ua, yaw)
+    sp.__dict__["terms"] = Terms(p, v, a, use_pos, use_vel, use_acc)  # the cached property's
+    return sp
 
 
 def track(
@@ -140,3 +189,9 @@ class IdealController:
 
     def brake(self, veh: VehicleModel, dt_s: float) -> np.ndarray:
         return brake(veh.vel_ned_mps, veh.limits, dt_s)
+
+    def accel(self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False) -> Vec3:
+        return vec3(self.track(sp, veh, dt_s, auto))
+
+    def brake_accel(self, veh: VehicleModel, dt_s: float) -> Vec3:
+        return vec3(self.brake(veh, dt_s))

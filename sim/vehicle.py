@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .vec import ZERO3, Vec3, vec3
+
 GROUND_D_M = 0.0  # the ground plane: down = 0 at home altitude
 
 
@@ -41,6 +43,12 @@ class Limits:
         return lo, hi
 
 
+def clamp(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float (the same result, the sign of a zero included)."""
+    m = x if x > lo else lo
+    return m if m < hi else hi
+
+
 class VehicleModel:
     """Exact zero-order-hold double integrator: p' = p + v dt + a dt^2 / 2, v' = v + a dt.
 
@@ -48,38 +56,90 @@ class VehicleModel:
     physics rate introduces no integration error. The speed envelope is enforced by
     shrinking that step's acceleration so the velocity lands inside it, which keeps the
     update exact. The ground (down >= 0) stops descent and, while disarmed, all motion.
+
+    The state is three float triples (``pos3``, ``vel3``, ``acc3``: the physics tick runs on
+    floats, see vec.py); ``pos_ned_m``, ``vel_ned_mps`` and ``acc_ned_mps2`` are numpy
+    copies of them (assigning one sets the state).
     """
 
     def __init__(self, start_ned_m: tuple[float, float, float], limits: Limits) -> None:
         self.limits = limits
-        self.pos_ned_m = np.array(start_ned_m, dtype=float)
-        self.pos_ned_m[2] = min(self.pos_ned_m[2], GROUND_D_M)
-        self.vel_ned_mps = np.zeros(3)
-        self.acc_ned_mps2 = np.zeros(3)
+        n, e, d = vec3(start_ned_m)
+        self.pos3: Vec3 = (n, e, min(d, GROUND_D_M))
+        self.vel3: Vec3 = ZERO3
+        self.acc3: Vec3 = ZERO3
+
+    @property
+    def pos_ned_m(self) -> np.ndarray:
+        return np.array(self.pos3)
+
+    @pos_ned_m.setter
+    def pos_ned_m(self, value: np.ndarray) -> None:
+        self.pos3 = vec3(value)
+
+    @property
+    def vel_ned_mps(self) -> np.ndarray:
+        return np.array(self.vel3)
+
+    @vel_ned_mps.setter
+    def vel_ned_mps(self, value: np.ndarray) -> None:
+        self.vel3 = vec3(value)
+
+    @property
+    def acc_ned_mps2(self) -> np.ndarray:
+        return np.array(self.acc3)
+
+    @acc_ned_mps2.setter
+    def acc_ned_mps2(self, value: np.ndarray) -> None:
+        self.acc3 = vec3(value)
 
     @property
     def on_ground(self) -> bool:
-        return bool(self.pos_ned_m[2] >= GROUND_D_M - 1e-3)
+        return self.pos3[2] >= GROUND_D_M - 1e-3
 
     def clip_command(self, acc_cmd_mps2: np.ndarray) -> np.ndarray:
         """Commanded acceleration limited to the actuator envelope."""
-        lo, hi = self.limits.accel_bounds_mps2()
-        return np.clip(acc_cmd_mps2, lo, hi)
+        return np.array(self.clip3(vec3(acc_cmd_mps2)))
+
+    def clip3(self, acc: Vec3) -> Vec3:
+        """clip_command on floats (the physics tick's form)."""
+        lim = self.limits
+        a = lim.accel_max_xy_mps2
+        return (clamp(acc[0], -a, a), clamp(acc[1], -a, a),
+                clamp(acc[2], -lim.accel_max_up_mps2, lim.accel_max_down_mps2))
 
     def step(self, acc_mps2: np.ndarray, dt_s: float, armed: bool) -> None:
         """Advance by ``dt_s`` with acceleration ``acc_mps2`` held constant."""
+        self.advance(vec3(acc_mps2), dt_s, armed)
+
+    def advance(self, acc: Vec3, dt_s: float, armed: bool) -> None:
+        """step() on floats (the physics tick's form)."""
         if not armed and self.on_ground:
-            self.vel_ned_mps[:] = 0.0
-            self.acc_ned_mps2[:] = 0.0
+            self.vel3 = self.acc3 = ZERO3
             return
-        lo, hi = self.limits.speed_bounds_mps()
-        v = self.vel_ned_mps
-        a = np.clip(acc_mps2, (lo - v) / dt_s, (hi - v) / dt_s)
-        if self.on_ground and a[2] > 0.0:
-            a[2] = 0.0
-        self.pos_ned_m = self.pos_ned_m + v * dt_s + 0.5 * a * dt_s * dt_s
-        self.vel_ned_mps = v + a * dt_s
-        self.acc_ned_mps2 = a
-        if self.pos_ned_m[2] > GROUND_D_M:
-            self.pos_ned_m[2] = GROUND_D_M
-            self.vel_ned_mps[2] = min(self.vel_ned_mps[2], 0.0)
+        lim = self.limits
+        vmax, up, down = lim.speed_max_xy_mps, lim.speed_max_up_mps, lim.speed_max_down_mps
+        vn, ve, vd = self.vel3
+        an = clamp(acc[0], (-vmax - vn) / dt_s, (vmax - vn) / dt_s)
+        ae = clamp(acc[1], (-vmax - ve) / dt_s, (vmax - ve) / dt_s)
+        ad = clamp(acc[2], (-up - vd) / dt_s, (down - vd) / dt_s)
+        if self.on_ground and ad > 0.0:
+            ad = 0.0
+        self._integrate(an, ae, ad, dt_s)
+
+    def _integrate(self, an: float, ae: float, ad: float, dt_s: float) -> None:
+        """The exact zero-order-hold update, then the ground."""
+        n, e, d = self.pos3
+        vn, ve, vd = self.vel3
+        n = n + vn * dt_s + 0.5 * an * dt_s * dt_s
+        e = e + ve * dt_s + 0.5 * ae * dt_s * dt_s
+        d = d + vd * dt_s + 0.5 * ad * dt_s * dt_s
+        vn = vn + an * dt_s
+        ve = ve + ae * dt_s
+        vd = vd + ad * dt_s
+        if d > GROUND_D_M:
+            d = GROUND_D_M
+            vd = min(vd, 0.0)
+        self.pos3 = (n, e, d)
+        self.vel3 = (vn, ve, vd)
+        self.acc3 = (an, ae, ad)
