@@ -13,6 +13,7 @@ before. tests/test_sim_fastframe.py checks both against pymavlink, byte for byte
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from operator import attrgetter
 from typing import Any
 
@@ -20,6 +21,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 _HEADER = struct.Struct("<BBBBBBBHB")  # as pymavlink's MAVLink_header.pack (MAVLink 2)
 _STX = 0xFD
+
+
+def _crc_py(data: bytes) -> int:
+    return int(mav2.x25crc(data).crc)
+
+
+# pymavlink's CRC: its C function (fastcrc) where it has one, else its Python class
+_crc16 = mav2.mcrf4xx
+crc16: Callable[[bytes], int] = (lambda data: _crc16(data, 0xFFFF)) if _crc16 else _crc_py
 
 MessageClass = type[mav2.MAVLink_message]
 
@@ -64,7 +74,7 @@ class Framer:
         mav = self.mav
         body = _HEADER.pack(_STX, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
                             spec.msgid_lo, spec.msgid_hi)[1:] + payload
-        crc = mav2.x25crc(body + spec.extra).crc
+        crc = crc16(body + spec.extra)
         frame = b"\xfd" + body + crc.to_bytes(2, "little")
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
@@ -84,8 +94,6 @@ def read_lone(data: bytes, cls: MessageClass) -> tuple[tuple[Any, ...], int, int
     fmt: struct.Struct = cls.unpacker
     if data[1] > fmt.size:
         return None
-    crc = mav2.x25crc(data[1:n - 2])
-    crc.accumulate(bytes((cls.crc_extra,)))
-    if crc.crc != data[n - 2] | data[n - 1] << 8:
+    if crc16(data[1:n - 2] + bytes((cls.crc_extra,))) != data[n - 2] | data[n - 1] << 8:
         return None
     return fmt.unpack(data[10:n - 2].ljust(fmt.size, b"\0")), data[5], data[6]

@@ -22,22 +22,30 @@ import numpy as np
 
 from .params import Params
 from .tracking import Setpoint, Terms
-from .vec import ZERO3, Vec3, norm_le, norm_limited, norm_lt
+from .vec import ZERO3, Vec3, norm2_le, norm_limited, norm_lt
 from .vehicle import VehicleModel
 
 GRAVITY_MPS2 = 9.80665
 
 
+_tan_of_deg: dict[float, float] = {}  # tan of the tilt limits met (a parameter: a few)
+
+
 def tilt_accel_limit_mps2(tilt_max_deg: float, acc_down_mps2: float) -> float:
     """Horizontal acceleration the tilt limit allows at vertical acceleration ``acc_down``."""
-    return max(GRAVITY_MPS2 - acc_down_mps2, 0.0) * math.tan(math.radians(tilt_max_deg))
+    tan = _tan_of_deg.get(tilt_max_deg)
+    if tan is None:
+        tan = math.tan(math.radians(tilt_max_deg))
+        if len(_tan_of_deg) < 64:
+            _tan_of_deg[tilt_max_deg] = tan
+    return max(GRAVITY_MPS2 - acc_down_mps2, 0.0) * tan
 
 
 def _constrain_xy(pn: float, pe: float, fn: float, fe: float, limit: float) -> tuple[float, float]:
     """PX4 ControlMath::constrainXY on (position part, feed-forward): keep the position
     part, fill with the feed-forward."""
     tn, te = pn + fn, pe + fe
-    if norm_le(limit, tn, te):
+    if norm2_le(limit, tn, te):
         return tn, te
     if not norm_lt(limit, pn, pe):
         return norm_limited(pn, pe, limit)
@@ -111,11 +119,12 @@ class Px4PositionController:
 
     def velocity_setpoint(self, sp: Setpoint, veh: VehicleModel, auto: bool) -> np.ndarray:
         """PositionControl::_positionControl: P on position + v_ff, limited (xy as a norm)."""
-        return np.array(self._velocity_setpoint(sp.terms, veh, auto))
+        return np.array(self._velocity_setpoint(sp.terms, veh, auto, self._gains()))
 
-    def _velocity_setpoint(self, t: Terms, veh: VehicleModel, auto: bool) -> Vec3:
+    def _velocity_setpoint(self, t: Terms, veh: VehicleModel, auto: bool,
+                           gains: tuple[float, ...]) -> Vec3:
         lim = veh.limits
-        xy_p, z_p = self._gains()[:2]
+        xy_p, z_p = gains[0], gains[1]
         (sn, se, sd), (un, ue, ud) = t.pos, t.use_pos
         n, e, d = veh.pos3
         pn = (sn - n) * xy_p if un else 0.0
@@ -136,10 +145,12 @@ class Px4PositionController:
     def accel(self, sp: Setpoint, veh: VehicleModel, dt_s: float, auto: bool = False) -> Vec3:
         """track() on floats: the velocity PID, its limits and anti-windup."""
         lim = veh.limits
-        _, _, p_xy, p_z, i_xy, i_z, d_xy, d_z = self._gains()
+        gains = self._gains()
+        _, _, p_xy, p_z, i_xy, i_z, d_xy, d_z = gains
         t = sp.terms
-        sn, se, sd = self._velocity_setpoint(t, veh, auto)
-        hn, he, hd = (p or v for p, v in zip(t.use_pos, t.use_vel, strict=True))
+        sn, se, sd = self._velocity_setpoint(t, veh, auto, gains)
+        (qn, qe, qd), (wn, we, wd) = t.use_pos, t.use_vel
+        hn, he, hd = qn or wn, qe or we, qd or wd  # PX4: velocity control on these axes
         vi = self._vel_int
         vi[2] = min(max(vi[2], -GRAVITY_MPS2), GRAVITY_MPS2)
         vn, ve, vd = veh.vel3

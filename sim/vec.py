@@ -57,9 +57,19 @@ def norm_lt(limit: float, *xs: float) -> bool:
     return side < 0 if side else norm(*xs) < limit
 
 
+def norm2_le(limit: float, x: float, y: float) -> bool:
+    """norm_le of a 2-vector (the physics tick's case, without the loop)."""
+    s, lim2 = x * x + y * y, limit * limit
+    if s < lim2 * (1.0 - _SURE):
+        return True
+    if s > lim2 * (1.0 + _SURE):
+        return False
+    return norm(x, y) <= limit
+
+
 def norm_limited(x: float, y: float, limit: float) -> tuple[float, float]:
     """(x, y) scaled down to norm ``limit`` if longer (unchanged when zero)."""
-    if norm_le(limit, x, y):
+    if norm2_le(limit, x, y):
         return x, y
     n = norm(x, y)
     if n == 0.0:
