@@ -63,6 +63,7 @@ class LockstepLoop:
         self.srv = srv
         self.tick_ms = tick_ms(srv.config.physics_hz)
         self.granted = False  # a grant has come (keepalive markers stop)
+        self.answered = False  # a grant was answered since this wake
         self.grants = 0
         self._last_marker_wall = 0.0
         self._wake_r, self._wake_w = socket.socketpair()  # stop() ends the wait at once
@@ -93,7 +94,10 @@ class LockstepLoop:
             except (OSError, ValueError):
                 return
             if srv._sock in ready:
-                srv._drain(self._datagram)
+                # up to a grant: its marker is sent, and the ground waits for it before it
+                # sends more (anything already behind it is read at the next wake)
+                self.answered = False
+                srv._drain(self._datagram, lambda: self.answered)
             with srv._lock:
                 srv._periodic()
             if not self.granted and time.monotonic() - self._last_marker_wall >= KEEPALIVE_WALL_S:
@@ -126,7 +130,7 @@ class LockstepLoop:
         """A grant to `until` ms from `addr` (the server's lock held): step, then the
         marker."""
         srv = self.srv
-        self.granted = True
+        self.granted = self.answered = True
         self.grants += 1
         srv.count("lockstep_grants")
         if not until == until or until < 0 or until > MAX_GRANT_MS:  # nan or out of range

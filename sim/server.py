@@ -414,7 +414,11 @@ class SitlServer:
                 if msg is not None:
                     self.send(msg, dests=dests)
 
-    def _drain(self, handle: Callable[[bytes, tuple[str, int]], None] | None = None) -> None:
+    def _drain(self, handle: Callable[[bytes, tuple[str, int]], None] | None = None,
+               done: Callable[[], bool] | None = None) -> None:
+        """Handle the datagrams waiting (at most MAX_DATAGRAMS_PER_WAKE), or those up to the
+        one after which `done()` says to stop (the rest wait for the next wake, in order)."""
+        handle = handle or self.rx.datagram
         with self._lock:
             for _ in range(MAX_DATAGRAMS_PER_WAKE):
                 try:
@@ -424,4 +428,6 @@ class SitlServer:
                 except OSError:
                     self.count("rx_errors")
                     return
-                (handle or self.rx.datagram)(data, addr)
+                handle(data, addr)
+                if done is not None and done():
+                    return

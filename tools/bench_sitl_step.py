@@ -138,7 +138,11 @@ def bench_frames(sim: Sim, frames: int, truth_csv: Path | None = None) -> float:
     srv = sim.server(sink.getsockname()[1], truth_csv)
     dest = ("127.0.0.1", srv.port)
     gnd = mav2.MAVLink(None, srcSystem=255, srcComponent=190)
-    handler = srv.lockstep._datagram
+    loop = srv.lockstep
+    handler = loop._datagram
+    # as LockstepLoop._serve drains: up to the grant (where the loop has that rule)
+    drain = ((lambda: srv._drain(handler, lambda: loop.answered)) if hasattr(loop, "answered")
+             else (lambda: srv._drain(handler)))
     spent = 0.0
     for k in range(frames):
         t_s = k * FRAME_MS / 1000.0
@@ -150,7 +154,8 @@ def bench_frames(sim: Sim, frames: int, truth_csv: Path | None = None) -> float:
         sink.sendto(bytes(sp.pack(gnd)), dest)
         sink.sendto(bytes(grant.pack(gnd)), dest)
         t0 = time.perf_counter()
-        srv._drain(handler)
+        loop.answered = False
+        drain()
         spent += time.perf_counter() - t0
         _drain(sink)
     if srv.physics_steps != frames * FRAME_MS // srv.lockstep.tick_ms:
