@@ -13,11 +13,13 @@
 2. ``flights``: lockstep fly cases of a campaign spec run in this process
    (``ras_mav.campaign.execute.run_case``, one thread, so the SITL is forked); per flight
    the wall time, this process's CPU (the ground) and the reaped children's CPU (the SITL),
-   from getrusage deltas.
+   from getrusage deltas. Without SPEC: the paper's mission by route-lp from four starts in
+   moderate air (seed 0), the flights the README's numbers are for. Each case's truth CSV
+   stays in DIR/logs/<case_id>/truth.csv (to compare two trees' trajectories).
 
 Usage: python tools/bench_sitl_step.py micro [--repeats 7] [--ticks 5000] [--frames 1000]
            [--baseline REV] [--truth-csv PATH]
-       python tools/bench_sitl_step.py flights SPEC.toml --out DIR
+       python tools/bench_sitl_step.py flights [SPEC.toml] --out DIR
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import io
+import json
 import math
 import os
 import resource
@@ -46,6 +49,24 @@ FRAME_MS = 20
 RADIUS_M, OMEGA_RAD_S = 1.0, 0.8
 LOCKSTEP_CMD = mav2.MAV_CMD_USER_1
 ROOT = Path(__file__).resolve().parent.parent
+FLIGHTS_SPEC = """[campaign]
+name = "sitl-bench"
+mode = "fly"
+missions = [{mission}]
+planners = ["route-lp"]
+lockstep = true
+
+[campaign.starts]
+list = [[0.5, 0.0, 0.5, 0.0], [1.0, 0.0, 0.5, 0.0], [1.5, 0.0, 0.5, 0.0], [2.0, 0.0, 0.5, 0.0]]
+
+[[campaign.air]]
+name = "moderate"
+wind_ne_mps2 = [0.2, 0.1]
+gust_mps2 = 0.2
+noise_pos_m = 0.02
+lag_s = 0.05
+seeds = 1
+"""
 
 
 def circle(t_s: float) -> tuple[list[float], list[float], list[float]]:
@@ -203,7 +224,13 @@ def flights(args: argparse.Namespace) -> int:
     from ras_mav.campaign.execute import run_case
     from ras_mav.campaign.spec import load_spec
 
-    cases = expand(load_spec(Path(args.spec)))
+    spec = Path(args.spec) if args.spec else None
+    if spec is None:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        spec = Path(args.out) / "spec.toml"
+        mission = json.dumps(str(ROOT / "missions" / "paper.toml"))
+        spec.write_text(FLIGHTS_SPEC.format(mission=mission))
+    cases = expand(load_spec(spec))
     print("| case | start | status | wall s | ground CPU s | SITL CPU s (user+sys) |")
     print("|---|---|---|---:|---:|---:|")
     sitl, wall, ground = [], [], []
@@ -236,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("--baseline", help="git revision whose sim/ to measure alongside")
     m.add_argument("--truth-csv", default=os.devnull)
     f = sub.add_parser("flights")
-    f.add_argument("spec")
+    f.add_argument("spec", nargs="?", help="campaign spec (default: see above)")
     f.add_argument("--out", required=True)
     args = p.parse_args(argv)
     return micro(args) if args.what == "micro" else flights(args)
