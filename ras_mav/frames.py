@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -53,11 +54,16 @@ class FieldFrame:
         ne = vxy @ self.matrix.T
         return np.concatenate([ne, np.zeros(vxy.shape[:-1] + (1,))], axis=-1)
 
+    @cached_property
+    def _inverse_t(self) -> np.ndarray:
+        """inv(matrix).T, once per frame: the flight maps every measured state through it."""
+        return np.linalg.inv(self.matrix).T
+
     def from_ned(self, ned: np.ndarray) -> np.ndarray:
         """NED positions (..., 3 or 2) -> field positions (..., 2)."""
         ne = np.asarray(ned, float)[..., :2] - np.asarray(self.origin_ned_m)
-        return ne @ np.linalg.inv(self.matrix).T
+        return ne @ self._inverse_t
 
     def vec_from_ned(self, ned: np.ndarray) -> np.ndarray:
         """NED vectors (..., 3 or 2) -> field vectors (..., 2)."""
-        return np.asarray(ned, float)[..., :2] @ np.linalg.inv(self.matrix).T
+        return np.asarray(ned, float)[..., :2] @ self._inverse_t

@@ -16,10 +16,11 @@ from pymavlink.dialects.v20 import common as mav2
 
 from ras_mav.clock import WALL
 from ras_mav.link.codec import Codec, parse_one
-from ras_mav.link.frame import MavFrame, is_signed
-from ras_mav.link.lockstep import LOCKSTEP_CMD, Pump
+from ras_mav.link.frame import MavFrame, frame_of, is_signed
+from ras_mav.link.lockstep import LOCKSTEP_CMD, Pump, grant_bytes
 from ras_mav.link.receive import Receiver
 from ras_mav.link.send import Sender
+from ras_mav.link.signing import enable_signing
 from ras_mav.link.wire import Wire
 from ras_mav.lockstep import LockstepClock
 from ras_mav.sitl_process import free_udp_port
@@ -83,6 +84,53 @@ def test_codec_signs_and_refuses_unsigned_frames():
     unsigned = _vehicle_bytes(1)[0]
     assert not is_signed(unsigned)
     assert [m.get_type() for m in ours.parse(unsigned, datagram=True)] == ["BAD_DATA"]
+
+
+def _generic(key: bytes | None, data: bytes) -> tuple[list[Any], tuple[int, int, int]]:
+    """What pymavlink's own byte-by-byte parser makes of one datagram, and its counters."""
+    mav = mav2.MAVLink(None, 245, 191)
+    mav.robust_parsing = True
+    if key is not None:
+        enable_signing(mav, key)
+    msgs = list(mav.parse_buffer(data) or [])
+    return msgs, (mav.total_packets_received, mav.total_receive_errors,
+                  mav.total_bytes_received)
+
+
+def _same(a: list[Any], b: list[Any]) -> bool:
+    def key(m: Any) -> Any:
+        if isinstance(m, bytes):
+            return ("bytes", m)
+        return (m.get_type(), bytes(m.get_msgbuf()), getattr(m, "reason", None),
+                m.to_dict(), m.get_header().__dict__ if m.get_type() != "BAD_DATA" else None)
+    return [key(m) for m in a] == [key(m) for m in b]
+
+
+def test_codec_fast_path_parses_a_datagram_as_pymavlink_does():
+    """A datagram that is one whole frame is decoded at once: the same message (or BAD_DATA
+    with the same reason) as pymavlink's byte-by-byte parser, for good, signed, corrupted,
+    unknown, truncated, padded and doubled frames, and the parser's counters agree."""
+    vehicle = mav2.MAVLink(None, 1, 1)
+    good = [bytes(m.pack(vehicle)) for m in (
+        mav2.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3),
+        mav2.MAVLink_local_position_ned_message(1234, 1.5, -2.0, -3.25, 0.1, 0.0, -0.2),
+        mav2.MAVLink_statustext_message(6, b"takeoff complete", 0, 0),
+        mav2.MAVLink_command_ack_message(31010, 0, 0, 20, 245, 191))]
+    signed = Codec(1, 1, signing_key=KEY).pack(mav2.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3))
+    bad_crc = good[1][:-1] + bytes([good[1][-1] ^ 0xFF])
+    unknown = bytearray(good[0])
+    unknown[7] = 0xFE  # a message id this dialect does not know (the CRC no longer fits)
+    flags = bytearray(good[0])
+    flags[2] = 0x04  # an unknown incompatibility flag
+    cases = [*good, signed, bad_crc, bytes(unknown), bytes(flags), good[0][:-3],
+             good[0] + good[1], good[0] + b"\x00", b"\x01\x02garbage" + good[0]]
+    for key in (None, KEY):
+        for data in cases:
+            codec = Codec(signing_key=key)
+            want, counters = _generic(key, data)
+            assert _same(codec.parse(data, datagram=True), want), data
+            assert (codec.mav.total_packets_received, codec.mav.total_receive_errors,
+                    codec.mav.total_bytes_received) == counters, data
 
 
 def test_parse_one_of_garbage_is_none():
@@ -154,6 +202,34 @@ def test_sender_stamps_frames_and_keeps_control_messages_out_of_the_tap(udp):
     assert sent[0] == frame.raw and sent[2] == b"not mavlink"
     control = parse_one(sent[1])
     assert control.get_type() == "COMMAND_LONG" and control.get_header().seq == 1
+
+
+def test_sender_holds_writes_for_the_next_control_send(udp):
+    """While held (the lockstep Pump settles a frame), frames are tapped and stamped at once
+    but leave only with the next control send, in order, before it; after `release` they
+    leave at once."""
+    wire, vehicle = udp
+    vehicle.settimeout(0.2)
+    vehicle.send(b"hello")
+    assert wire.read(1.0) == b"hello"
+    tapped: list[MavFrame] = []
+    tx = Sender(wire, Codec(), WALL, tap=tapped.append)
+    tx.hold()
+    held = [tx.send(mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)) for _ in range(2)]
+    assert tapped == held
+    with pytest.raises(TimeoutError):
+        vehicle.recv(300)  # nothing on the wire yet
+    tx.send_control_packed(lambda codec: grant_bytes(codec, 1, 1, 0, 20))
+    got = [vehicle.recv(300) for _ in range(3)]
+    assert got[:2] == [f.raw for f in held]
+    assert parse_one(got[2]).command == LOCKSTEP_CMD and parse_one(got[2]).get_header().seq == 2
+    later = tx.send(mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+    with pytest.raises(TimeoutError):
+        vehicle.recv(300)  # still holding between frames
+    tx.release()
+    assert vehicle.recv(300) == later.raw
+    after = tx.send(mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+    assert vehicle.recv(300) == after.raw  # released: written at once
 
 
 def test_lockstep_pump_delivers_each_frame_at_its_end_and_keeps_its_clock_to_itself(udp):
@@ -228,3 +304,40 @@ def test_a_link_on_port_0_says_which_port_it_holds():
             link.subscribe(lambda f: got.set() if f.name == "HEARTBEAT" else None)
             other.sendto(hb.pack(mav), ("127.0.0.1", port))  # and it is the one listening
             assert got.wait(5.0)
+
+
+def test_grant_bytes_are_pymavlinks_command_long():
+    """The hand-built grant is byte for byte what pymavlink packs (trailing zeros trimmed,
+    CRC with COMMAND_LONG's extra) and advances the sequence number as Codec.pack does; a
+    signing link's grant is pymavlink's own, signed."""
+    for until_ms in (0, 20, 1000, 44880, 2**24, 123456):
+        for sysid, compid, confirmation in ((1, 1, 0), (0, 0, 0), (1, 1, 7), (200, 191, 255)):
+            ours, ref = Codec(), Codec()
+            ours.mav.seq = ref.mav.seq = until_ms % 256
+            got = grant_bytes(ours, sysid, compid, confirmation, until_ms)
+            want = ref.pack(ref.mav.command_long_encode(
+                sysid, compid, LOCKSTEP_CMD, confirmation, float(until_ms),
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            assert got == want and ours.mav.seq == ref.mav.seq
+    signer = Codec(signing_key=KEY)
+    msg = parse_one(grant_bytes(signer, 1, 1, 0, 40))
+    assert is_signed(msg.get_msgbuf()) and msg.command == LOCKSTEP_CMD and msg.param1 == 40.0
+
+
+def test_frame_fields_are_pymavlinks_to_dict():
+    """MavFrame.fields() builds what to_dict() does (less its type tag), strings included:
+    NUL-padded, cut short, and not valid UTF-8."""
+    mav = mav2.MAVLink(None, 1, 1)
+    msgs = [mav2.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3),
+            mav2.MAVLink_statustext_message(6, b"takeoff complete", 0, 0),
+            mav2.MAVLink_statustext_message(4, b"\xff\xfe bad \xc3", 7, 1),
+            mav2.MAVLink_param_value_message(b"MIS_TAKEOFF_ALT", 2.5, 9, 1000, 3),
+            mav2.MAVLink_gps_raw_int_message(1, 3, 473977420, 85455940, 488000, 80, 100,
+                                             0, 0, 10),
+            mav2.MAVLink_command_ack_message(31010, 0, 0, 20, 245, 191)]
+    for msg in msgs:
+        parsed = parse_one(bytes(msg.pack(mav)))
+        want = parsed.to_dict()
+        del want["mavpackettype"]
+        got = frame_of(0, "rx", bytes(parsed.get_msgbuf()), parsed, 0).fields()
+        assert got == want and list(got) == list(want)

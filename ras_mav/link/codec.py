@@ -37,11 +37,27 @@ class Codec:
         left unparsed, so each datagram is parsed on its own."""
         out: list[Message | bytes] = []
         if datagram:
+            if self.mav.buf_len() == 0 and _one_frame(data):
+                return [self._decode_one(data)]
             leftover = self._drop_partial()
             if leftover:
                 out.append(leftover)
         out.extend(self.mav.parse_buffer(data) or [])
         return out
+
+    def _decode_one(self, data: bytes) -> Message:
+        """A datagram that is one whole MAVLink 2 frame (what a vehicle sends): decoded at
+        once, as pymavlink's parse_buffer would (robust parsing: an error is BAD_DATA),
+        without its byte-by-byte buffering, a good part of a lockstep flight's reader CPU."""
+        mav = self.mav
+        mav.total_bytes_received += len(data)
+        mav.total_packets_received += 1
+        buf = bytearray(data)
+        try:
+            return mav.decode(buf)
+        except protocol.MAVLINK.MAVError as reason:
+            mav.total_receive_errors += 1
+            return protocol.MAVLINK.MAVLink_bad_data(buf, reason.message)
 
     def _drop_partial(self) -> bytes:
         """Empty pymavlink's parser buffer (a datagram ended); the bytes left in it."""
@@ -52,6 +68,15 @@ class Codec:
         mav.expected_length = protocol.MAVLINK.HEADER_LEN_V1 + 2
         mav.have_prefix_error = False
         return leftover
+
+
+def _one_frame(data: bytes) -> bool:
+    """`data` is exactly one MAVLink 2 frame by its header (length, signature block) with no
+    unknown incompatibility flag: the frames pymavlink's parser would cut out whole."""
+    n = len(data)
+    if n < 12 or data[0] != 0xFD or data[2] & 0xFE:
+        return False
+    return n == 12 + data[1] + (13 if data[2] & 0x01 else 0)
 
 
 def parse_one(raw: bytes) -> Message | None:

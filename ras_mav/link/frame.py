@@ -28,11 +28,20 @@ class MavFrame:
     msg: Any = field(default=None, repr=False, compare=False)
 
     def fields(self) -> dict[str, Any] | None:
-        """Decoded fields (pymavlink's to_dict without its type tag), or None if unparsed."""
-        if self.msg is None or not self.crc_ok:
+        """Decoded fields (pymavlink's to_dict without its type tag), or None if unparsed.
+
+        Built here as to_dict builds it (char arrays decoded, trailing NULs cut), in one
+        loop: the recorder asks this of every frame, and to_dict's call per field was a
+        tenth of its CPU in a lockstep flight."""
+        msg = self.msg
+        if msg is None or not self.crc_ok:
             return None
-        d = self.msg.to_dict()
-        d.pop("mavpackettype", None)
+        d = {}
+        for name in msg._fieldnames:
+            value = getattr(msg, name)
+            if isinstance(value, bytes):
+                value = value.decode(errors="backslashreplace").rstrip("\x00")
+            d[name] = value
         return d
 
 

@@ -13,11 +13,12 @@ Grants and markers are the simulation's clock, not the flight's link: they are n
 recorded nor delivered to subscribers, nor counted as traffic from the vehicle (the log's
 `lockstep` metadata counts them). The pump drives the Link's Receiver through its public
 interface (`read`, `deliver`, `stop`, `read_error`) and sends grants with
-`Sender.send_control`.
+`Sender.send_control_packed`.
 """
 
 from __future__ import annotations
 
+import struct
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -26,6 +27,7 @@ from ras_mav.link import _protocol as protocol
 from ras_mav.lockstep import LockstepClock
 
 if TYPE_CHECKING:
+    from ras_mav.link.codec import Codec
     from ras_mav.link.receive import Receiver
     from ras_mav.link.send import Sender
     from ras_mav.link.transport import Link
@@ -36,6 +38,10 @@ STALL_WALL_S = 10.0
 _MSG_COMMAND_LONG = 76
 _MSG_COMMAND_ACK = 77
 _RESULT_ACCEPTED = 0
+_COMMAND_LONG_BODY = struct.Struct("<fffffffHBBB")  # COMMAND_LONG's payload, wire order
+_COMMAND_LONG_CRC_EXTRA = bytes((protocol.MAVLINK.MAVLink_command_long_message.crc_extra,))
+_HEADER = struct.Struct("<BBBBBBBHB")  # MAVLink 2: magic, len, flags x2, seq, sys, comp, id
+_CRC = struct.Struct("<H")
 
 
 def is_control(raw: bytes) -> bool:
@@ -53,6 +59,27 @@ def is_control(raw: bytes) -> bool:
     if raw[1] < at + 2:
         return False
     return int(raw[10 + at] | raw[11 + at] << 8) == LOCKSTEP_CMD
+
+
+def grant_bytes(codec: Codec, sysid: int, compid: int, confirmation: int,
+                until_ms: int) -> bytes:
+    """A grant's bytes, as pymavlink packs COMMAND_LONG (MAV_CMD_USER_1, param1 = until_ms)
+    with the codec's next sequence number: built here with one struct for an unsigned
+    link (one per frame, its pymavlink packing was a tenth of the reader's CPU), by
+    pymavlink when the link signs."""
+    mav = codec.mav
+    if mav.signing.sign_outgoing:
+        return codec.pack(mav.command_long_encode(
+            sysid, compid, LOCKSTEP_CMD, confirmation, float(until_ms),
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    body = _COMMAND_LONG_BODY.pack(float(until_ms), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                   LOCKSTEP_CMD, sysid, compid, confirmation)
+    body = body.rstrip(b"\0") or body[:1]  # MAVLink 2 trims the payload's trailing zeros
+    head = _HEADER.pack(0xFD, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                        _MSG_COMMAND_LONG, 0)
+    crc = protocol.MAVLINK.x25crc(head[1:] + body + _COMMAND_LONG_CRC_EXTRA)
+    mav.seq = (mav.seq + 1) % 256
+    return head + body + _CRC.pack(crc.crc)
 
 
 def wait_for_lock(link: Link, timeout_s: float) -> None:
@@ -101,13 +128,21 @@ class Pump:
             self._free_loop()
 
     def _run(self) -> None:
-        clock, stop = self.clock, self.rx.stop
+        clock = self.clock
         got = self._first_marker()
         if got is None:
             return
         items, t_ms = got
         clock.lock(t_ms)
-        self._deliver(items)
+        self.tx.hold()  # from here on a frame's writes go out with its grant
+        try:
+            self._deliver(items)
+            self._locked_loop()
+        finally:
+            self.tx.release()
+
+    def _locked_loop(self) -> None:
+        clock, stop = self.clock, self.rx.stop
         while True:
             t0 = time.monotonic()
             if not clock.settle(stop):
@@ -121,6 +156,7 @@ class Pump:
                 if stop.is_set():
                     return
                 clock.free_run(f"no step marker for {STALL_WALL_S:g} s after a grant")
+                self.tx.release()
                 self._free_loop()
                 return
             items, t_ms = frame
@@ -188,9 +224,9 @@ class Pump:
 
     def _grant(self, until_ms: int) -> None:
         sysid, compid = self._vehicle
-        self.tx.send_control(self.tx.codec.mav.command_long_encode(
-            sysid, compid, LOCKSTEP_CMD, self._confirmation % 256, float(until_ms),
-            0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        confirmation = self._confirmation % 256
+        self.tx.send_control_packed(
+            lambda codec: grant_bytes(codec, sysid, compid, confirmation, until_ms))
 
     def _deliver(self, items: list[Any]) -> None:
         """The frame's datagrams to the flight, stamped with its end; markers stay here."""

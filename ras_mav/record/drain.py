@@ -1,10 +1,10 @@
 """Drain: the recorder's writer thread, from its queue to the file and the sinks.
 
 Encoding, chunking, compression and writes all happen here, never on the caller's thread.
-The current chunk is closed and flushed to the OS at least every `flush_interval_s` while
-messages arrive, so a process killed at any moment loses at most that much. A failure in
-any item is recorded in the LogFile and never ends the thread: it keeps draining the queue
-and feeding the sinks until STOP.
+The queue is taken in batches (BATCH_WALL_S apart). The current chunk is closed and flushed
+to the OS at least every `flush_interval_s` while messages arrive, so a process killed at
+any moment loses at most that much. A failure in any item is recorded in the LogFile and
+never ends the thread: it keeps draining the queue and feeding the sinks until STOP.
 """
 
 from __future__ import annotations
@@ -20,6 +20,12 @@ from ras_mav.record.log_file import LogFile
 from ras_mav.record.sinks import Sinks
 
 STOP = object()  # the last item: write the summary and footer, close the file
+# The queue is drained in batches: after a batch the thread sleeps BATCH_WALL_S, so a busy
+# flight wakes it about 100 times a second instead of once per message (a lockstep flight
+# woke it ~7,000 times, each wake-up a context switch and a fight for the GIL with the
+# flight's threads: offering the GIL back every few items within a batch cost more than it
+# gave). A live view sees messages at most BATCH_WALL_S later.
+BATCH_WALL_S = 0.01
 
 
 class Drain:
@@ -42,21 +48,36 @@ class Drain:
                 item = self._items.get(timeout=max(0.0, next_flush - time.monotonic()))
             except queue.Empty:
                 item = None
-            if item is STOP:
-                break
-            if item is not None:
-                try:
-                    self._handle(item)
-                except Exception as exc:  # noqa: BLE001 - reported, never a dead thread
-                    if file.failure is None:
-                        file.fail(exc)
+            stop = False
+            handled = 0
+            while item is not None:  # the batch: all that is queued now
+                if item is STOP:
+                    stop = True
+                    break
+                self._guarded(item)
                 pending = True
+                handled += 1
+                try:
+                    item = self._items.get_nowait()
+                except queue.Empty:
+                    item = None
+            if stop:
+                break
             if pending and time.monotonic() >= next_flush:
                 file.flush()
                 pending = False
             if time.monotonic() >= next_flush:
                 next_flush = time.monotonic() + self._flush_interval_s
+            if handled:
+                time.sleep(BATCH_WALL_S)  # let the next batch gather: one wake-up per batch
         file.close()
+
+    def _guarded(self, item: tuple[Any, ...]) -> None:
+        try:
+            self._handle(item)
+        except Exception as exc:  # noqa: BLE001 - reported, never a dead thread
+            if self._file.failure is None:
+                self._file.fail(exc)
 
     def _handle(self, item: tuple[Any, ...]) -> None:
         kind, wall = item[0], self._wall_minus_mono_ns
