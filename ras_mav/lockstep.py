@@ -32,6 +32,34 @@ def _ns(t_s: float) -> int:
     return int(round(t_s * 1e9))
 
 
+class _Gate:
+    """A turn signal: `set` lets the next `wait` through. A bare Lock used as a binary
+    semaphore: a turn passes between threads several times per frame, and a handoff through
+    a Lock costs about two thirds of one through an Event (whose Condition allocates a lock
+    per wait). `set` and `clear` are called with the clock's lock held; `wait` without it."""
+
+    __slots__ = ("_lock", "_set")
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._lock.acquire()
+        self._set = False
+
+    def set(self) -> None:
+        if not self._set:
+            self._set = True
+            self._lock.release()
+
+    def clear(self) -> None:
+        if self._set:
+            self._lock.acquire(blocking=False)  # taken back, unless a wait took it already
+            self._set = False
+
+    def wait(self, timeout_s: float = -1.0) -> bool:
+        """Until set (True), or timeout_s passed (False); the gate is closed after."""
+        return self._lock.acquire(timeout=timeout_s)
+
+
 @dataclass(eq=False)
 class _Waiter:
     """One participant blocked on the clock, and what ends its wait."""
@@ -42,7 +70,7 @@ class _Waiter:
     event: threading.Event | None = None
     thread: threading.Thread | None = None  # a join
     any_frame: bool = False  # a condition wait: re-check at the next frame
-    go: threading.Event | None = None  # set: its turn (given when it joins the waiters)
+    go: _Gate | None = None  # set: its turn (given when it joins the waiters)
 
     def ready(self, now_ns: int, ended: set[threading.Thread]) -> bool:
         if self.deadline_ns <= now_ns:
@@ -64,13 +92,13 @@ class _Participants:
         self.running: set[threading.Thread] = {first}
         self.waiting: dict[threading.Thread, _Waiter] = {}
         self.ended: set[threading.Thread] = set()
-        self._go: dict[threading.Thread, threading.Event] = {}
+        self._go: dict[threading.Thread, _Gate] = {}
 
-    def go_event(self, thread: threading.Thread) -> threading.Event:
-        """The thread's turn event, cleared (one per thread, not one per wait)."""
+    def go_event(self, thread: threading.Thread) -> _Gate:
+        """The thread's turn gate, closed (one per thread, not one per wait)."""
         go = self._go.get(thread)
         if go is None:
-            go = self._go[thread] = threading.Event()
+            go = self._go[thread] = _Gate()
         go.clear()
         return go
 
@@ -151,7 +179,7 @@ class _LockStatus:
 
 
 def _member(cv: threading.Condition, members: _Participants, target: Callable[[], None],
-            w: _Waiter) -> None:
+            w: _Waiter, wake_driver: Callable[[], None]) -> None:
     """A participant thread's body: wait for the first turn, run, then tell the clock."""
     assert w.go is not None
     w.go.wait()
@@ -161,7 +189,7 @@ def _member(cv: threading.Condition, members: _Participants, target: Callable[[]
     finally:
         with cv:
             members.end(me)
-            cv.notify_all()
+            wake_driver()
 
 
 class LockstepClock(_LockStatus):
@@ -172,7 +200,8 @@ class LockstepClock(_LockStatus):
             raise ValueError(f"lockstep frame must be 1-1000 ms, found {frame_ms}")
         super().__init__()
         self.frame_ms = int(frame_ms)
-        self._cv = threading.Condition(threading.Lock())
+        self._cv = threading.Condition(threading.Lock())  # its lock guards the turns
+        self._driver = _Gate()  # set: a participant blocked or ended (the driver looks)
         self._t_ns = 0
         self._unix0_s = time.time()
         self._members = _Participants(threading.current_thread())
@@ -240,7 +269,8 @@ class LockstepClock(_LockStatus):
         clock is closed)."""
         w = _Waiter(0, self._t_ns, self._t_ns)
         thread = threading.Thread(target=_member,
-                                  args=(self._cv, self._members, target, w), name=name, daemon=True)
+                                  args=(self._cv, self._members, target, w, self._driver.set),
+                                  name=name, daemon=True)
         with self._cv:
             w.index = self._members.index(thread)
             go = w.go = self._members.go_event(thread)
@@ -263,7 +293,7 @@ class LockstepClock(_LockStatus):
             # (one thread switch instead of two); the driver wakes when no wait is over
             members = self._members
             if not (self._settling and not members.running and members.next_turn(self._t_ns)):
-                self._cv.notify_all()
+                self._driver.set()
         try:
             w.go.wait()
         except BaseException:  # Ctrl-C in the main thread: it runs again, outside the clock
@@ -294,7 +324,7 @@ class LockstepClock(_LockStatus):
                     while self._members.running:
                         if stop.is_set() or self.closed:
                             return False
-                        if not self._cv.wait(_SETTLE_POLL_S):
+                        if not self._wait_driver():
                             self._members.prune()
                     if stop.is_set() or self.closed:
                         return False
@@ -303,10 +333,20 @@ class LockstepClock(_LockStatus):
             finally:
                 self._settling = False
 
+    def _wait_driver(self) -> bool:
+        """(The clock's lock held, released while waiting.) Until a participant blocks or
+        ends, or the clock closes (True), or _SETTLE_POLL_S passed (False)."""
+        self._driver.clear()
+        self._cv.release()
+        try:
+            return self._driver.wait(_SETTLE_POLL_S)
+        finally:
+            self._cv.acquire()
+
     def close(self) -> None:
         """End lockstep: every waiting participant returns, later waits use the wall."""
         with self._cv:
             self.closed = True
             self._members.release_all()
-            self._cv.notify_all()
+            self._driver.set()
         self._locked.set()

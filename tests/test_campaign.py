@@ -315,6 +315,46 @@ relay = ["down:delay_s=0.05"]
     assert direct.case_id != expand(off)[0].case_id and late.case_id == expand(off)[1].case_id
 
 
+def _affinity_after_pin(core, out) -> None:  # in a child process: pin, then report
+    from ras_mav.campaign.pool import pin_to
+
+    pin_to(core)
+    out.put(sorted(os.sched_getaffinity(0)))
+
+
+def test_lockstep_fly_workers_get_a_core_each_and_nothing_else_is_pinned(tmp_path):
+    """A pool of lockstep flights pins worker i to usable core i (the flight's threads and
+    its SITL then wake each other within one core); plan cases, wall-clock flights, more
+    workers than cores and --no-pin leave the scheduler alone."""
+    import multiprocessing as mp
+
+    from ras_mav.campaign.pool import cores_for
+
+    cpus = sorted(os.sched_getaffinity(0))
+    body = f"""
+[campaign]
+mode = "fly"
+missions = ["{(MISSIONS / 'paper.toml').as_posix()}"]
+{{}}
+[campaign.starts]
+list = [[0.5, 0.0, 0.5, 0.0]]
+"""
+    lock = expand(load_spec(write_spec(tmp_path, body.format(""), "on.toml")))
+    wall = expand(load_spec(write_spec(tmp_path, body.format("lockstep = false"), "off.toml")))
+    plan = expand(load_spec(grid_spec(tmp_path, 2, 2)))
+    assert cores_for(1, lock) == cpus[:1]
+    assert cores_for(len(cpus), lock) == cpus
+    assert cores_for(len(cpus) + 1, lock) == [None] * (len(cpus) + 1)
+    assert cores_for(1, lock, pin=False) == cores_for(1, wall) == cores_for(1, plan) == [None]
+    ctx = mp.get_context("forkserver")
+    out = ctx.Queue()
+    for core, want in ((cpus[-1], [cpus[-1]]), (None, cpus)):
+        child = ctx.Process(target=_affinity_after_pin, args=(core, out))
+        child.start()
+        assert out.get(timeout=30) == want
+        child.join(10)
+
+
 def test_chunk_size_starts_at_one_and_follows_the_cases_wall_time():
     from ras_mav.campaign.pool import CHUNK_MAX, CHUNK_S, ChunkSize
 

@@ -15,6 +15,12 @@ about ten; a flight is seconds, so one), never more than a fair share of what is
 chunks wait in a plan worker's pipe, so that it never waits for the parent; a fly worker
 holds one (the last flights balance best). So the parent wakes a few times per 0.1 s, not per
 case, and leaves the cores to the workers.
+For lockstep flights each worker is pinned to a core of its own (when there are as many cores
+as workers; `pin=False` or `ras-mav campaign --no-pin` turns it off): a lockstep flight is
+its ground threads and its SITL handing the turn back and forth ~10 times per 20 ms frame,
+and a hand-off to a thread asleep on another core costs an inter-processor wake-up, very
+dear on a virtual machine. On one core the same flight took 40 % less CPU and wall time
+(README, *Campaigns*); its SITL, forked from the worker, inherits the core.
 Workers come from a forkserver (cheap, and never forked from a parent that holds the Parquet
 writer's threads) and ignore SIGINT: Ctrl-C is the parent's to handle, which stops them with
 SIGTERM (their `finally` blocks stop any SITL).
@@ -57,9 +63,29 @@ def _on_term(signum: int, frame: object) -> None:
     raise Terminated()
 
 
-def _worker_main(conn: Connection, slot: Any, out_dir: str) -> None:
+def cores_for(workers: int, cases: list[Case], pin: bool = True) -> list[int | None]:
+    """The core each worker slot is pinned to (None: not pinned): one core each for
+    lockstep flights, if there are as many usable cores as workers."""
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    lockstep = any(c.mode == "fly" and c.lockstep for c in cases)
+    if not pin or not lockstep or not cpus or workers > len(cpus):
+        return [None] * workers
+    return [cpus[i] for i in range(workers)]
+
+
+def pin_to(core: int | None) -> None:
+    """Run this process (and what it forks or starts) on `core` alone; None: as it is."""
+    if core is not None and hasattr(os, "sched_setaffinity"):
+        try:
+            os.sched_setaffinity(0, {core})
+        except OSError:  # the core went away (cgroup change): run unpinned
+            pass
+
+
+def _worker_main(conn: Connection, slot: Any, out_dir: str, core: int | None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_term)
+    pin_to(core)
     from ras_mav.campaign.execute import run_case
 
     try:
@@ -110,18 +136,21 @@ class ChunkSize:
 
 class LocalPool:
     def __init__(self, workers: int, out_dir: str,
-                 on_death: Callable[[Case], None] | None = None) -> None:
+                 on_death: Callable[[Case], None] | None = None, pin: bool = True) -> None:
         self.n = max(1, workers)
         self.out_dir = out_dir
+        self.pin = pin
+        self.cores: list[int | None] = [None] * self.n  # per worker slot, set by run()
         self.on_death = on_death or (lambda case: None)
         self.ctx = mp.get_context("forkserver")
         self.deaths = 0  # workers lost, over the whole run
         self._seq = 0
 
-    def _spawn(self) -> _Worker:
+    def _spawn(self, index: int) -> _Worker:
         parent, child = self.ctx.Pipe()
         slot = self.ctx.RawValue("q", IDLE)
-        proc = self.ctx.Process(target=_worker_main, args=(child, slot, self.out_dir),
+        proc = self.ctx.Process(target=_worker_main,
+                                args=(child, slot, self.out_dir, self.cores[index]),
                                 daemon=True)
         proc.start()
         child.close()
@@ -136,7 +165,9 @@ class LocalPool:
         # imported once, in the forkserver (it starts with the first worker), not per worker
         self.ctx.set_forkserver_preload(["ras_mav.campaign.execute",
                                          *(FLY_PRELOAD if fly else ())])
-        workers = [self._spawn() for _ in range(min(self.n, len(cases)))]
+        n = min(self.n, len(cases))
+        self.cores = cores_for(n, cases, self.pin)
+        workers = [self._spawn(i) for i in range(n)]
         depth = IN_FLIGHT["fly" if fly else "plan"]
         size = ChunkSize(len(workers))
 
@@ -155,7 +186,7 @@ class LocalPool:
                                 w.proc.join(5.0)
                                 w.conn.close()
                                 self.deaths += 1
-                                workers[i] = self._spawn()
+                                workers[i] = self._spawn(i)
                             break
                         w.chunks.append(chunk)
                 busy = [w for w in workers if w.chunks]
@@ -163,7 +194,8 @@ class LocalPool:
                 for w in busy:
                     if w.conn in ready or w.proc.sentinel in ready:
                         if not self._collect(w, take, died, queue):
-                            workers[workers.index(w)] = self._spawn()
+                            i = workers.index(w)
+                            workers[i] = self._spawn(i)
                 tick()
         finally:
             self._stop(workers)

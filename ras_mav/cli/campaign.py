@@ -31,6 +31,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"local worker processes (default: the cores, {os.cpu_count()})")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="run on this Dask distributed scheduler instead (ras-mav[cluster])")
+    p.add_argument("--no-pin", dest="pin", action="store_false",
+                   help="do not pin each local worker to a core of its own (lockstep flights "
+                   "are pinned when there are as many cores as workers)")
     p.add_argument("--resume", action="store_true",
                    help="run only the cases DIR does not hold yet")
     p.add_argument("--keep-logs", choices=["all", "failed", "none"], default="failed",
@@ -97,4 +100,4 @@ def _backend(args: argparse.Namespace, out: Path):
     from ras_mav.campaign.pool import LocalPool
 
     return LocalPool(args.workers or os.cpu_count() or 1, str(out),
-                     on_death=lambda case: reap(out, case))
+                     on_death=lambda case: reap(out, case), pin=args.pin)

@@ -39,11 +39,20 @@ class Wire:
             self._conn.write(buf)
 
     def read(self, timeout_s: float = 0.05) -> bytes:
-        """The bytes that arrived (one datagram on UDP), b"" if none within timeout_s."""
-        if self.waits and not self._conn.select(timeout_s):
-            return b""
-        with self._lock:
-            data = self._conn.recv()
+        """The bytes that arrived (one datagram on UDP), b"" if none within timeout_s.
+
+        On UDP (a non-blocking socket) a datagram already queued is taken without a select
+        first: in lockstep a frame's datagrams arrive together, and a select per datagram
+        was most of the reader's system time."""
+        data: Any = b""
+        if self.datagrams:
+            with self._lock:
+                data = self._conn.recv()
+        if not data:
+            if self.waits and not self._conn.select(timeout_s):
+                return b""
+            with self._lock:
+                data = self._conn.recv()
         if not data:
             return b""
         return data.encode("latin-1") if isinstance(data, str) else bytes(data)
