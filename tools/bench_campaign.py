@@ -1,6 +1,7 @@
 """Campaign throughput: plan cases/s on the pool (1, 2 workers) and on a local Dask cluster
 of 2 workers, fly flights/min (1, 2 workers; lockstep and wall clock x10), CPU seconds per
-flight, peak memory per worker, and how the cost grows with the number of cases.
+flight, peak memory per worker, and how the cost grows with the number of cases. Lockstep
+flights are also run with --no-pin: the pool pins each lockstep worker to a core of its own.
 
     python tools/bench_campaign.py                 # Markdown table
     python tools/bench_campaign.py --quick --json  # fewer cases
@@ -202,7 +203,13 @@ def _fly_rows(tmp: Path, flights: int, measure) -> dict[str, float]:
             label = f"fly {name}, pool {n} worker{'s' if n > 1 else ''}"
             rate[name, n] = measure(label, spec, "flights/min", "--workers", str(n),
                                     "--keep-logs", "none")["rate"]
-    return {"lockstep / x10 (fly, 1 worker)": rate["lockstep", 1] / rate["x10", 1],
+        if n == 1:  # what pinning the worker to a core gives (the pool's default)
+            rate["unpinned", 1] = measure("fly lockstep, pool 1 worker, --no-pin", lock,
+                                          "flights/min", "--workers", "1", "--keep-logs",
+                                          "none", "--no-pin")["rate"]
+    return {"lockstep pinned / unpinned (fly, 1 worker)":
+            rate["lockstep", 1] / rate["unpinned", 1],
+            "lockstep / x10 (fly, 1 worker)": rate["lockstep", 1] / rate["x10", 1],
             "lockstep / x10 (fly, 2 workers)": rate["lockstep", 2] / rate["x10", 2],
             "pool 2 / 1 (fly x10)": rate["x10", 2] / rate["x10", 1],
             "pool 2 / 1 (fly lockstep)": rate["lockstep", 2] / rate["lockstep", 1]}
