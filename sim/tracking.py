@@ -80,7 +80,6 @@ class Setpoint:
         return Terms(vec3(self.pos_ned_m), vec3(self.vel_ned_mps), vec3(self.acc_ned_mps2),
                      _mask3(self.use_pos), _mask3(self.use_vel), _mask3(self.use_acc))
 
-
     @classmethod
     def hold(cls, pos_ned_m: np.ndarray) -> Setpoint:
         """A position-only setpoint, used for hold modes."""
@@ -100,13 +99,16 @@ _masks: dict[int, _Uses] = {}
 
 
 def _uses(type_mask: int) -> _Uses:
-    """(use_pos, use_vel, use_acc) of a type_mask as bools and as arrays, decoded once per
-    mask (at most 512; the arrays are shared, and never changed in place)."""
+    """(use_pos, use_vel, use_acc) of a type_mask as bools and as (read-only) arrays,
+    decoded once per mask (at most 512)."""
     key = type_mask & _MASK_BITS
     out = _masks.get(key)
     if out is None:
         bits = (_bits(key, 0), _bits(key, 3), _bits(key, 6))
-        out = _masks[key] = bits, (np.array(bits[0]), np.array(bits[1]), np.array(bits[2]))
+        arrays = (np.array(bits[0]), np.array(bits[1]), np.array(bits[2]))
+        for a in arrays:
+            a.setflags(write=False)  # shared by every setpoint of this mask
+        out = _masks[key] = bits, arrays
     return out
 
 
