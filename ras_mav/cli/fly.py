@@ -35,13 +35,13 @@ from ras_mav.errors import LinkError, UsageError
 from ras_mav.executive import FlightResult, fly
 from ras_mav.link.lockstep import lockstep_line, lockstep_metadata, wait_for_lock
 from ras_mav.link.signing import load_key_file
-from ras_mav.link.transport import open_link
+from ras_mav.link.transport import BoundUdp, bind_udp, link_on, open_link
 from ras_mav.lockstep import LockstepClock
 from ras_mav.mission import Mission, load_mission
 from ras_mav.plan import Plan
 from ras_mav.planning import solve_mission
 from ras_mav.record import Recorder
-from ras_mav.sitl_process import SitlOptions, SitlProcess, free_udp_port
+from ras_mav.sitl_process import SitlOptions, SitlProcess
 from ras_mav.verify import verify
 
 if TYPE_CHECKING:
@@ -123,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
                          f"no complete [frame] in {mission.path}")
     key = load_key_file(args.signing_key_file) if args.signing_key_file else None
     sitl = None
+    url: str | BoundUdp
     try:
         if args.connect is not None:
             url, clock_rate = args.connect, 1.0 if args.lockstep else args.speed
@@ -136,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if sitl is not None:
             sitl.stop()
+            if isinstance(url, BoundUdp):
+                url.close()  # if the link never took it
     _report(result, log, args.json, log_problem)
     if result.interrupted:
         return 130
@@ -180,7 +183,8 @@ def _mission_and_plan(args: argparse.Namespace) -> tuple[Mission, Plan]:
     return mission, result.plan
 
 
-def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argparse.Namespace,
+def _fly_logged(mission: Mission, plan: Plan, url: str | BoundUdp, log: Path,
+                args: argparse.Namespace,
                 clock_rate: float | None, key: bytes | None = None,
                 sitl_meta: dict[str, str] | None = None,
                 attachments: Sequence[tuple[Path, bytes]] = ()
@@ -215,7 +219,9 @@ def _fly_logged(mission: Mission, plan: Plan, url: str, log: Path, args: argpars
             rec.rename(log)
 
     try:
-        link = open_link(url, tap=tap, signing_key=key, clock=clock)
+        link = (link_on(url, tap=tap, clock=clock, signing_key=key)
+                if isinstance(url, BoundUdp) else open_link(url, tap=tap, signing_key=key,
+                                                            clock=clock))
         opened = True
         rec.metadata("signing", {"enabled": str(key is not None).lower(),
                                  "key_id": link.signing_key_id or ""})
@@ -315,17 +321,22 @@ def _attach(rec: Recorder, path: Path, data: bytes) -> None:
 
 def _start_sitl(mission: Mission, speed: float, autopilot: str,
                 key_file: str | None = None, lockstep: bool = False, vehicle: str = "px4"
-                ) -> tuple[SitlProcess, str]:
-    """`python -m sim` at the mission's start (on the ground), sending to a fresh port."""
-    port = free_udp_port()
+                ) -> tuple[SitlProcess, BoundUdp]:
+    """`python -m sim` at the mission's start (on the ground), sending to the ground's port,
+    bound first (no other process can take it before the link opens on it)."""
+    bound = bind_udp()
+    port = bound.port
     options = SitlOptions.for_mission(mission, speed, autopilot, vehicle=vehicle)
     options.lockstep = lockstep
     extra = ("--signing-key-file", key_file) if key_file else ()
-    sitl = SitlProcess(options, port, extra_args=extra).start()
+    try:
+        sitl = SitlProcess(options, port, extra_args=extra).start()
+    except BaseException:
+        bound.close()
+        raise
     pace = "lockstep" if lockstep else f"speed {speed:g}"
-    print(f"sitl: started ({pace}, {autopilot}, {vehicle} vehicle), "
-          f"link udpin:127.0.0.1:{port}")
-    return sitl, f"udpin:127.0.0.1:{port}"
+    print(f"sitl: started ({pace}, {autopilot}, {vehicle} vehicle), link {bound.url}")
+    return sitl, bound
 
 
 def _report(result: FlightResult, log: Path, as_json: bool, log_problem: str | None) -> None:

@@ -191,9 +191,10 @@ def bind_udp(host: str = "127.0.0.1") -> BoundUdp:
     return BoundUdp(conn, port, f"udpin:{host}:{port}")
 
 
-def link_on(bound: BoundUdp, tap: Tap | None = None, clock: Clock = WALL) -> Link:
+def link_on(bound: BoundUdp, tap: Tap | None = None, clock: Clock = WALL,
+            signing_key: bytes | None = None) -> Link:
     """The link on a bound port (the log's endpoint names the port)."""
-    return Link(bound.url, bound.conn, tap, clock=clock)
+    return Link(bound.url, bound.conn, tap, signing_key=signing_key, clock=clock)
 
 
 def _reason(exc: BaseException) -> str:
