@@ -24,9 +24,6 @@ from collections import OrderedDict
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
-from scipy.spatial import cKDTree
 
 from ras_mav.model import DoubleIntegrator, Problem
 from ras_mav.planning.base import (
@@ -117,6 +114,12 @@ class Roadmap:
         self.nodes = np.vstack(pts)
         self.is_goal = np.zeros(len(self.nodes), bool)
         self.is_goal[len(pts[0]):] = True
+        # imported here: scipy.sparse and scipy.spatial cost every process that loads the
+        # planner registry (each ras-mav command, each campaign worker) a third of a second
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+        from scipy.spatial import cKDTree
+
         self.tree = cKDTree(self.nodes)
         k = min(params.k_neighbors + 1, len(self.nodes))
         _, nbr = self.tree.query(self.nodes, k=k)

@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
-from scipy.optimize import minimize_scalar
 
 from ras_mav.frames import FieldFrame
 from ras_mav.model import Box, Target
@@ -148,6 +147,8 @@ def _best_alpha(A: np.ndarray, objective: Callable[[float], float]) -> float:
     grid = hi * np.geomspace(1e-3, 0.999, 40)
     vals = [objective(float(a)) for a in grid]
     k = int(np.argmin(vals))
+    from scipy.optimize import minimize_scalar  # here: scipy.optimize costs each process
+    #                                             that loads a mission a fifth of a second
     res = minimize_scalar(objective, bounds=(grid[max(0, k - 1)], grid[min(len(grid) - 1, k + 1)]),
                           method="bounded", options={"xatol": 1e-6 * hi})
     return float(res.x) if float(res.fun) <= vals[k] else float(grid[k])
