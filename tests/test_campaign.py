@@ -286,18 +286,22 @@ def test_progress_bar_on_a_terminal_and_plain_lines_otherwise():
     assert "\r" not in plain.getvalue()
 
 
-def test_fly_mode_defaults_to_lockstep_and_the_clock_is_in_the_case_id(tmp_path):
-    """Fly cases run on the lockstep SITL unless `lockstep = false` (then the wall clock at
-    `speed`); a fault with times flies on the wall clock, with a note; the clock is part of
-    the case id."""
-    body = f"""
+# one fly case at the paper's start; {} takes more [campaign] keys (e.g. lockstep = false)
+FLY_ONE = f"""
 [campaign]
 mode = "fly"
 missions = ["{(MISSIONS / 'paper.toml').as_posix()}"]
 {{}}
 [campaign.starts]
 list = [[0.5, 0.0, 0.5, 0.0]]
-[[campaign.faults]]
+"""
+
+
+def test_fly_mode_defaults_to_lockstep_and_the_clock_is_in_the_case_id(tmp_path):
+    """Fly cases run on the lockstep SITL unless `lockstep = false` (then the wall clock at
+    `speed`); a fault with times flies on the wall clock, with a note; the clock is part of
+    the case id."""
+    body = FLY_ONE + """[[campaign.faults]]
 name = "direct"
 relay = []
 [[campaign.faults]]
@@ -331,14 +335,7 @@ def test_lockstep_fly_workers_get_a_core_each_and_nothing_else_is_pinned(tmp_pat
     from ras_mav.campaign.pool import cores_for
 
     cpus = sorted(os.sched_getaffinity(0))
-    body = f"""
-[campaign]
-mode = "fly"
-missions = ["{(MISSIONS / 'paper.toml').as_posix()}"]
-{{}}
-[campaign.starts]
-list = [[0.5, 0.0, 0.5, 0.0]]
-"""
+    body = FLY_ONE
     lock = expand(load_spec(write_spec(tmp_path, body.format(""), "on.toml")))
     wall = expand(load_spec(write_spec(tmp_path, body.format("lockstep = false"), "off.toml")))
     plan = expand(load_spec(grid_spec(tmp_path, 2, 2)))
