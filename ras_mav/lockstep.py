@@ -178,6 +178,17 @@ class _LockStatus:
         self.state = f"free-running on the wall clock: {reason}"
 
 
+def _wait_released(cv: threading.Condition, gate: _Gate, timeout_s: float) -> bool:
+    """(cv's lock held, released while waiting.) Until the gate opens (True: for the driver,
+    a participant blocked or ended, or the clock closed) or timeout_s passed (False)."""
+    gate.clear()
+    cv.release()
+    try:
+        return gate.wait(timeout_s)
+    finally:
+        cv.acquire()
+
+
 def _member(cv: threading.Condition, members: _Participants, target: Callable[[], None],
             w: _Waiter, wake_driver: Callable[[], None]) -> None:
     """A participant thread's body: wait for the first turn, run, then tell the clock."""
@@ -324,7 +335,7 @@ class LockstepClock(_LockStatus):
                     while self._members.running:
                         if stop.is_set() or self.closed:
                             return False
-                        if not self._wait_driver():
+                        if not _wait_released(self._cv, self._driver, _SETTLE_POLL_S):
                             self._members.prune()
                     if stop.is_set() or self.closed:
                         return False
@@ -332,16 +343,6 @@ class LockstepClock(_LockStatus):
                         return True
             finally:
                 self._settling = False
-
-    def _wait_driver(self) -> bool:
-        """(The clock's lock held, released while waiting.) Until a participant blocks or
-        ends, or the clock closes (True), or _SETTLE_POLL_S passed (False)."""
-        self._driver.clear()
-        self._cv.release()
-        try:
-            return self._driver.wait(_SETTLE_POLL_S)
-        finally:
-            self._cv.acquire()
 
     def close(self) -> None:
         """End lockstep: every waiting participant returns, later waits use the wall."""

@@ -25,30 +25,23 @@ COMPID = 1
 UNSIGNED_OK = (mav2.MAVLINK_MSG_ID_HEARTBEAT, mav2.MAVLINK_MSG_ID_RADIO_STATUS)
 STATUSTEXT_PERIOD_S = 5.0
 _SETPOINT = mav2.MAVLink_set_position_target_local_ned_message
+Vec3 = tuple[float, float, float]
 # MAVLink FTP payload codes (mavlink.io/en/services/ftp.html; not in the dialect)
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
 
 
+# the counters of what the vehicle refused (the server reports them when they change)
+REJECT_COUNTERS = frozenset({
+    "bad_crc", "bad_prefix", "malformed", "truncated", "unknown_msgid", "not_for_us",
+    "bad_setpoint", "bad_param", "unsigned_rejected", "bad_signature", "replay",
+    "setpoint_ignored"})
+
+
 class RxHandler:
     """Parses datagrams with a robust pymavlink parser and routes each message."""
 
-    REJECT_COUNTERS = frozenset(
-        {
-            "bad_crc",
-            "bad_prefix",
-            "malformed",
-            "truncated",
-            "unknown_msgid",
-            "not_for_us",
-            "bad_setpoint",
-            "bad_param",
-            "unsigned_rejected",
-            "bad_signature",
-            "replay",
-            "setpoint_ignored",
-        }
-    )
+    REJECT_COUNTERS = REJECT_COUNTERS
 
     def __init__(self, server: SitlServer) -> None:
         self.srv = server
@@ -82,7 +75,7 @@ class RxHandler:
     def datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         srv = self.srv
         srv.count("rx_datagrams")
-        if self._verifier is None and self._lone_setpoint(data, addr):
+        if self._verifier is None and _lone_setpoint(self, data, addr):
             return
         self._reset_parser()
         try:
@@ -98,26 +91,6 @@ class RxHandler:
             except Exception:  # noqa: BLE001
                 srv.count("malformed")
                 self._reject_text("malformed")
-
-    def _lone_setpoint(self, data: bytes, addr: tuple[str, int]) -> bool:
-        """A datagram that is one valid unsigned setpoint frame (the ground's stream, one
-        per lockstep frame), handled as the generic path would, without pymavlink's parser
-        (fastframe.py). False for anything else, untouched."""
-        frame = read_lone(data, _SETPOINT)
-        if frame is None:
-            return False
-        (_t, x, y, z, vx, vy, vz, afx, afy, afz, yaw, _rate, type_mask, target_system,
-         target_component, coordinate_frame), _sysid, _compid = frame
-        srv = self.srv
-        srv.count("rx_frames")
-        srv.learn_peer(addr)
-        try:
-            self._setpoint_fields(target_system, target_component, type_mask, coordinate_frame,
-                                  (x, y, z), (vx, vy, vz), (afx, afy, afz), yaw)
-        except Exception:  # noqa: BLE001 - as the generic path: never stop the vehicle
-            srv.count("malformed")
-            self._reject_text("malformed")
-        return True
 
     def _message(self, msg: mav2.MAVLink_message, addr: tuple[str, int]) -> None:
         srv = self.srv
@@ -211,17 +184,8 @@ class RxHandler:
                               msg.coordinate_frame, (msg.x, msg.y, msg.z),
                               (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw)
 
-    def _setpoint_fields(
-        self,
-        target_system: int,
-        target_component: int,
-        type_mask: int,
-        frame: int,
-        pos: tuple[float, float, float],
-        vel: tuple[float, float, float],
-        acc: tuple[float, float, float],
-        yaw: float,
-    ) -> None:
+    def _setpoint_fields(self, target_system: int, target_component: int, type_mask: int,
+                         frame: int, pos: Vec3, vel: Vec3, acc: Vec3, yaw: float) -> None:
         if not self._for_us(target_system, target_component):
             return
         srv = self.srv
@@ -321,3 +285,24 @@ class RxHandler:
             0, msg.get_srcSystem(), msg.get_srcComponent(), list(payload)
         )
         self.srv.send(reply, addr)
+
+
+def _lone_setpoint(rx: RxHandler, data: bytes, addr: tuple[str, int]) -> bool:
+    """A datagram that is one valid unsigned setpoint frame (the ground's stream, one
+    per lockstep frame), handled as the generic path would, without pymavlink's parser
+    (fastframe.py). False for anything else, untouched."""
+    frame = read_lone(data, _SETPOINT)
+    if frame is None:
+        return False
+    (_t, x, y, z, vx, vy, vz, afx, afy, afz, yaw, _rate, type_mask, target_system,
+     target_component, coordinate_frame), _sysid, _compid = frame
+    srv = rx.srv
+    srv.count("rx_frames")
+    srv.learn_peer(addr)
+    try:
+        rx._setpoint_fields(target_system, target_component, type_mask, coordinate_frame,
+                            (x, y, z), (vx, vy, vz), (afx, afy, afz), yaw)
+    except Exception:  # noqa: BLE001 - as the generic path: never stop the vehicle
+        srv.count("malformed")
+        rx._reject_text("malformed")
+    return True

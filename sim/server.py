@@ -185,14 +185,9 @@ class SitlServer:
 
     def truth(self) -> TruthState:
         with self._lock:
-            return TruthState(
-                self._t_s,
-                self.vehicle.pos_ned_m,
-                self.vehicle.vel_ned_mps,
-                self.fc.armed,
-                self.fc.mode.name,
-                self.fc.landed,
-            )
+            fc = self.fc
+            return TruthState(self._t_s, self.vehicle.pos_ned_m, self.vehicle.vel_ned_mps,
+                              fc.armed, fc.mode.name, fc.landed)
 
     @property
     def time_s(self) -> float:
@@ -288,12 +283,8 @@ class SitlServer:
             return link.targets + list(self._peers)
         return list(link.targets)
 
-    def send(
-        self,
-        msg: mav2.MAVLink_message,
-        addr: tuple[str, int] | None = None,
-        dests: list[tuple[str, int]] | None = None,
-    ) -> None:
+    def send(self, msg: mav2.MAVLink_message, addr: tuple[str, int] | None = None,
+             dests: list[tuple[str, int]] | None = None) -> None:
         """Send to one address, to ``dests``, or to every target and peer when both are None."""
         buf = self._framer.pack(msg) if self._framer is not None else None
         if buf is None:

@@ -67,3 +67,42 @@ def command(link: Any, cmd: int, *params: float, timeout_s: float = 3.0) -> Any:
     drain(link)
     link.mav.command_long_send(1, 1, cmd, 0, *p)
     return recv(link, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
+
+
+# -- stepping a server in-process, without its loop (tests and tools/bench_sitl_step.py):
+# the only door from outside sim/ to these internals. Each takes any SitlServer-like object,
+# so a benchmark can drive an older revision's server with the same calls.
+def physics_tick(srv: Any, send: bool = False) -> None:
+    """One physics tick; with `send`, then the telemetry due at its time."""
+    srv._physics_step()
+    if send:
+        srv._send_due()
+
+
+def handle_received(srv: Any, handle: Callable[[bytes, tuple[str, int]], None] | None = None,
+                    until: Callable[[], bool] | None = None) -> None:
+    """Take the datagrams queued on the server's socket now (as its loop does on a wake)."""
+    if until is None:
+        srv._drain(handle) if handle is not None else srv._drain()
+    else:
+        srv._drain(handle, until)
+
+
+def lockstep_handler(srv: Any) -> Callable[[bytes, tuple[str, int]], None]:
+    """The lockstep loop's datagram handler (a lone grant at once, else the generic path)."""
+    return srv.lockstep._datagram
+
+
+def open_truth(srv: Any) -> None:
+    """Open the truth CSV (and write its first row) as `start` does."""
+    srv._open_truth()
+
+
+def peers(srv: Any) -> list[tuple[str, int]]:
+    """The addresses the server has learned (beyond its targets)."""
+    return list(srv._peers)
+
+
+def tick_functions(srv: Any) -> tuple[Callable[[], None], Callable[[], None]]:
+    """The server's own physics-tick and send-due methods, for a timing loop to call."""
+    return srv._physics_step, srv._send_due

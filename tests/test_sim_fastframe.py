@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from sim import SitlConfig, SitlServer
 from sim.fastframe import Framer, read_lone
+from sim.testing import handle_received, peers
 
 SETPOINT = mav2.MAVLink_set_position_target_local_ned_message
 
@@ -108,7 +109,7 @@ def _deliver(srv: SitlServer, gcs: socket.socket, data: bytes) -> None:
     deadline = time.monotonic() + 2.0
     before = srv.counters.get("rx_datagrams", 0)
     while srv.counters.get("rx_datagrams", 0) == before and time.monotonic() < deadline:
-        srv._drain()
+        handle_received(srv)
     assert srv.counters.get("rx_datagrams", 0) == before + 1
 
 
@@ -138,7 +139,7 @@ def test_lone_setpoint_is_handled_as_the_generic_path(kw, counter):
                             None if sp is None else [a.tolist() for a in (
                                 sp.pos_ned_m, sp.vel_ned_mps, sp.acc_ned_mps2, sp.use_pos,
                                 sp.use_vel, sp.use_acc)]))
-            assert list(srv._peers) == [] and srv.counters["rx_datagrams"] == 1
+            assert peers(srv) == [] and srv.counters["rx_datagrams"] == 1
         finally:
             srv.stop()
             gcs.close()

@@ -10,6 +10,7 @@ import pytest
 
 from sim import SitlConfig, SitlServer
 from sim.disturbances import DisturbanceConfig, Disturbances
+from sim.testing import physics_tick
 from sim.tracking import Setpoint
 from sim.vec import norm, norm2_le, norm_le, norm_limited, norm_lt
 
@@ -69,7 +70,7 @@ def _flight(dist: DisturbanceConfig) -> list[tuple[list[float], list[float], str
 
     def ticks(n: int) -> None:
         for _ in range(n):
-            srv._physics_step()
+            physics_tick(srv)
         out.append((srv.vehicle.pos_ned_m.tolist(), srv.vehicle.vel_ned_mps.tolist(),
                     fc.mode.name))
 
@@ -86,7 +87,7 @@ def _flight(dist: DisturbanceConfig) -> list[tuple[list[float], list[float], str
             if k == 0:
                 fc.set_mode(srv.persona.mode("OFFBOARD"), srv.time_s)
             for _ in range(5):
-                srv._physics_step()
+                physics_tick(srv)
         ticks(0)
         fc.on_setpoint(Setpoint(np.zeros(3), np.zeros(3), np.array([30.0, 20.0, -1.0]),
                                 off, off, on), srv.time_s)

@@ -25,9 +25,9 @@ SCANNED = ("ras_mav", "sim", "tests", "tools")
 # Over the limit today, in sim/ (another area, a larger rewrite): each may not grow, and
 # leaves this table once it is under the limit.
 KNOWN_LONG = {
-    "sim/server.py:SitlServer": 343,
-    "sim/rx.py:RxHandler": 261,
-    "sim/autopilot.py:FlightController": 213,
+    "sim/server.py:SitlServer": 340,
+    "sim/rx.py:RxHandler": 247,
+    "sim/autopilot.py:FlightController": 209,
 }
 # (package, name): a private attribute its own package's modules may read. Link._mav is the
 # dialect object the link facades (action, offboard, telemetry, heartbeat, params) encode

@@ -45,6 +45,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from sim.testing import handle_received, lockstep_handler, open_truth, tick_functions
+
 FRAME_MS = 20
 RADIUS_M, OMEGA_RAD_S = 1.0, 0.8
 LOCKSTEP_CMD = mav2.MAV_CMD_USER_1
@@ -94,7 +96,7 @@ class Sim:
                                   disturbances=moderate, start_ned_m=(1.0, 0.0, -2.0),
                                   truth_csv=truth_csv)
         srv = self.mod.SitlServer(cfg)
-        srv._open_truth()
+        open_truth(srv)
         import numpy as np
 
         on = np.ones(3, bool)
@@ -138,7 +140,7 @@ def bench_ticks(sim: Sim, ticks: int, with_send: bool) -> float:
     """Microseconds per physics tick (offboard on a fixed setpoint), optionally + telemetry."""
     sink = _sink()
     srv = sim.server(sink.getsockname()[1], None)
-    step, send = srv._physics_step, srv._send_due
+    step, send = tick_functions(srv)
     spent = 0.0
     for chunk in range(0, ticks, 64):
         t0 = time.perf_counter()
@@ -160,10 +162,10 @@ def bench_frames(sim: Sim, frames: int, truth_csv: Path | None = None) -> float:
     dest = ("127.0.0.1", srv.port)
     gnd = mav2.MAVLink(None, srcSystem=255, srcComponent=190)
     loop = srv.lockstep
-    handler = loop._datagram
+    handler = lockstep_handler(srv)
     # as LockstepLoop._serve drains: up to the grant (where the loop has that rule)
-    drain = ((lambda: srv._drain(handler, lambda: loop.answered)) if hasattr(loop, "answered")
-             else (lambda: srv._drain(handler)))
+    drain = ((lambda: handle_received(srv, handler, lambda: loop.answered))
+             if hasattr(loop, "answered") else (lambda: handle_received(srv, handler)))
     spent = 0.0
     for k in range(frames):
         t_s = k * FRAME_MS / 1000.0
