@@ -94,7 +94,7 @@ class _Participants:
         self.ended: set[threading.Thread] = set()
         self._go: dict[threading.Thread, _Gate] = {}
 
-    def go_event(self, thread: threading.Thread) -> _Gate:
+    def turn_gate(self, thread: threading.Thread) -> _Gate:
         """The thread's turn gate, closed (one per thread, not one per wait)."""
         go = self._go.get(thread)
         if go is None:
@@ -178,18 +178,18 @@ class _LockStatus:
         self.state = f"free-running on the wall clock: {reason}"
 
 
-def _wait_released(cv: threading.Condition, gate: _Gate, timeout_s: float) -> bool:
-    """(cv's lock held, released while waiting.) Until the gate opens (True: for the driver,
+def _wait_released(lock: threading.Lock, gate: _Gate, timeout_s: float) -> bool:
+    """(lock held, released while waiting.) Until the gate opens (True: for the driver,
     a participant blocked or ended, or the clock closed) or timeout_s passed (False)."""
     gate.clear()
-    cv.release()
+    lock.release()
     try:
         return gate.wait(timeout_s)
     finally:
-        cv.acquire()
+        lock.acquire()
 
 
-def _member(cv: threading.Condition, members: _Participants, target: Callable[[], None],
+def _member(lock: threading.Lock, members: _Participants, target: Callable[[], None],
             w: _Waiter, wake_driver: Callable[[], None]) -> None:
     """A participant thread's body: wait for the first turn, run, then tell the clock."""
     assert w.go is not None
@@ -198,7 +198,7 @@ def _member(cv: threading.Condition, members: _Participants, target: Callable[[]
     try:
         target()
     finally:
-        with cv:
+        with lock:
             members.end(me)
             wake_driver()
 
@@ -211,7 +211,7 @@ class LockstepClock(_LockStatus):
             raise ValueError(f"lockstep frame must be 1-1000 ms, found {frame_ms}")
         super().__init__()
         self.frame_ms = int(frame_ms)
-        self._cv = threading.Condition(threading.Lock())  # its lock guards the turns
+        self._turns = threading.Lock()  # guards the participants (waits go through _Gate)
         self._driver = _Gate()  # set: a participant blocked or ended (the driver looks)
         self._t_ns = 0
         self._unix0_s = time.time()
@@ -280,11 +280,11 @@ class LockstepClock(_LockStatus):
         clock is closed)."""
         w = _Waiter(0, self._t_ns, self._t_ns)
         thread = threading.Thread(target=_member,
-                                  args=(self._cv, self._members, target, w, self._driver.set),
+                                  args=(self._turns, self._members, target, w, self._driver.set),
                                   name=name, daemon=True)
-        with self._cv:
+        with self._turns:
             w.index = self._members.index(thread)
-            go = w.go = self._members.go_event(thread)
+            go = w.go = self._members.turn_gate(thread)
             if self.closed:
                 go.set()
             else:
@@ -295,10 +295,10 @@ class LockstepClock(_LockStatus):
     def _block(self, w: _Waiter) -> None:
         """Wait (this thread, a participant) until the driver hands it the turn again."""
         me = threading.current_thread()
-        with self._cv:
+        with self._turns:
             if self.closed:
                 return
-            w.go = self._members.go_event(me)
+            w.go = self._members.turn_gate(me)
             self._members.block(me, w, self._t_ns)
             # while the driver settles a frame: the next turn, as the driver would give it
             # (one thread switch instead of two); the driver wakes when no wait is over
@@ -308,34 +308,34 @@ class LockstepClock(_LockStatus):
         try:
             w.go.wait()
         except BaseException:  # Ctrl-C in the main thread: it runs again, outside the clock
-            with self._cv:
+            with self._turns:
                 self._members.unblock(me, w)
             raise
 
     # -- the driver (the link's reader thread) -------------------------------------------
     def lock(self, t_ms: int) -> None:
         """The vehicle's first step marker: ground time becomes its time."""
-        with self._cv:
+        with self._turns:
             self._t_ns = max(self._t_ns, t_ms * 1_000_000)
             self.state = "lockstep"
         self._locked.set()
 
     def advance_to(self, t_ms: int) -> None:
-        with self._cv:
+        with self._turns:
             self._t_ns = max(self._t_ns, t_ms * 1_000_000)
             self.frames += 1
 
     def settle(self, stop: threading.Event) -> bool:
         """Hand the turn to every participant whose wait is over, one at a time, until all
         of them wait on the clock for a later frame; False if stopped first."""
-        with self._cv:
+        with self._turns:
             self._settling = True
             try:
                 while True:
                     while self._members.running:
                         if stop.is_set() or self.closed:
                             return False
-                        if not _wait_released(self._cv, self._driver, _SETTLE_POLL_S):
+                        if not _wait_released(self._turns, self._driver, _SETTLE_POLL_S):
                             self._members.prune()
                     if stop.is_set() or self.closed:
                         return False
@@ -346,7 +346,7 @@ class LockstepClock(_LockStatus):
 
     def close(self) -> None:
         """End lockstep: every waiting participant returns, later waits use the wall."""
-        with self._cv:
+        with self._turns:
             self.closed = True
             self._members.release_all()
             self._driver.set()

@@ -49,6 +49,22 @@ def clamp(x: float, lo: float, hi: float) -> float:
     return m if m < hi else hi
 
 
+class _Vec3View:
+    """A float-triple attribute seen as a (3,) numpy array: a read-only copy (a write into it
+    could not reach the state, so it raises rather than vanish); assigning sets the triple."""
+
+    def __init__(self, field: str) -> None:
+        self.field = field
+
+    def __get__(self, obj: object, owner: type | None = None) -> np.ndarray:
+        view = np.array(getattr(obj, self.field))
+        view.flags.writeable = False
+        return view
+
+    def __set__(self, obj: object, value: np.ndarray) -> None:
+        setattr(obj, self.field, vec3(value))
+
+
 class VehicleModel:
     """Exact zero-order-hold double integrator: p' = p + v dt + a dt^2 / 2, v' = v + a dt.
 
@@ -58,8 +74,8 @@ class VehicleModel:
     update exact. The ground (down >= 0) stops descent and, while disarmed, all motion.
 
     The state is three float triples (``pos3``, ``vel3``, ``acc3``: the physics tick runs on
-    floats, see vec.py); ``pos_ned_m``, ``vel_ned_mps`` and ``acc_ned_mps2`` are numpy
-    copies of them (assigning one sets the state).
+    floats, see vec.py); ``pos_ned_m``, ``vel_ned_mps`` and ``acc_ned_mps2`` are read-only
+    numpy copies of them (assigning one sets the state).
     """
 
     def __init__(self, start_ned_m: tuple[float, float, float], limits: Limits) -> None:
@@ -69,29 +85,9 @@ class VehicleModel:
         self.vel3: Vec3 = ZERO3
         self.acc3: Vec3 = ZERO3
 
-    @property
-    def pos_ned_m(self) -> np.ndarray:
-        return np.array(self.pos3)
-
-    @pos_ned_m.setter
-    def pos_ned_m(self, value: np.ndarray) -> None:
-        self.pos3 = vec3(value)
-
-    @property
-    def vel_ned_mps(self) -> np.ndarray:
-        return np.array(self.vel3)
-
-    @vel_ned_mps.setter
-    def vel_ned_mps(self, value: np.ndarray) -> None:
-        self.vel3 = vec3(value)
-
-    @property
-    def acc_ned_mps2(self) -> np.ndarray:
-        return np.array(self.acc3)
-
-    @acc_ned_mps2.setter
-    def acc_ned_mps2(self, value: np.ndarray) -> None:
-        self.acc3 = vec3(value)
+    pos_ned_m = _Vec3View("pos3")
+    vel_ned_mps = _Vec3View("vel3")
+    acc_ned_mps2 = _Vec3View("acc3")
 
     @property
     def on_ground(self) -> bool:

@@ -59,7 +59,7 @@ def fly(mission: Mission, inputs: np.ndarray, air: Air, u_budget: float, seed: i
     dist = Disturbances(DisturbanceConfig((c * wn - s * we, s * wn + c * we), air.gust_mps2,
                                           air.gust_tau_s, air.noise_pos_m, 0.0, air.lag_s, seed))
     veh = VehicleModel((p_ref[0, 0], p_ref[0, 1], -2.0), Limits())
-    veh.vel_ned_mps[:2] = v_ref[0]
+    veh.vel_ned_mps = np.r_[v_ref[0], 0.0]  # the reference's start velocity
     loop = loop_for(air)
     g, meas_every = loop.ground, max(1, int(round(1.0 / (loop.noise_rate_hz * DT_S))))
     on = np.ones(3, bool)

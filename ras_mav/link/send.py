@@ -68,9 +68,10 @@ class Sender:
             self._held = None
 
     def _let_go(self) -> None:
-        held, self._held = self._held, ([] if self._held is not None else None)
-        for buf in held or ():
-            self._wire.write(buf)
+        if self._held:
+            held, self._held = self._held, []
+            for buf in held:
+                self._wire.write(buf)
 
     def _write(self, buf: bytes, msg: Message | None) -> MavFrame:
         """Write buf (the lock held) and stamp its frame right after the bytes left (or

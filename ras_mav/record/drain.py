@@ -48,20 +48,15 @@ class Drain:
                 item = self._items.get(timeout=max(0.0, next_flush - time.monotonic()))
             except queue.Empty:
                 item = None
-            stop = False
-            handled = 0
-            while item is not None:  # the batch: all that is queued now
-                if item is STOP:
-                    stop = True
-                    break
+            handled = False
+            while item is not None and item is not STOP:  # the batch: all queued now
                 self._guarded(item)
-                pending = True
-                handled += 1
+                pending = handled = True
                 try:
                     item = self._items.get_nowait()
                 except queue.Empty:
                     item = None
-            if stop:
+            if item is STOP:
                 break
             if pending and time.monotonic() >= next_flush:
                 file.flush()
