@@ -22,22 +22,20 @@ from pathlib import Path
 
 from ras_mav.errors import LinkError
 from ras_mav.forked import ForkedChild, can_fork
+from sim.ports import free_port
 
 SIM_COMMAND = ("-m", "sim")
 
 
 def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A UDP port on 127.0.0.1 that was free a moment ago (below the ephemeral range:
+    sim/ports.py says why)."""
+    return free_port(socket.SOCK_DGRAM)
 
 
 def free_tcp_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago (e.g. for the live view)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    return free_port(socket.SOCK_STREAM)
 
 
 @dataclass

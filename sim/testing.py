@@ -11,14 +11,13 @@ from typing import Any
 from pymavlink import mavutil
 
 from .config import SitlConfig
+from .ports import free_port
 from .server import SitlServer
 
 
 def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A UDP port on 127.0.0.1 that was free a moment ago (ports.py)."""
+    return free_port(socket.SOCK_DGRAM)
 
 
 @contextmanager

@@ -341,3 +341,24 @@ def test_frame_fields_are_pymavlinks_to_dict():
         del want["mavpackettype"]
         got = frame_of(0, "rx", bytes(parsed.get_msgbuf()), parsed, 0).fields()
         assert got == want and list(got) == list(want)
+
+
+def test_free_ports_come_from_below_the_ephemeral_range(tmp_path):
+    """A picked port is one nobody is handed by a bind to port 0 (a SITL's `--listen 0` took
+    the ground's picked port once): below the system's ephemeral range, bindable, and a new
+    one on each call."""
+    import socket as sk
+
+    from ras_mav.sitl_process import free_tcp_port
+    from sim.ports import LOWEST_PORT, ephemeral_low
+
+    low = ephemeral_low()
+    ports = [free_udp_port() for _ in range(20)]
+    assert len(set(ports)) == 20 and all(LOWEST_PORT <= p < low for p in ports)
+    with sk.socket(sk.AF_INET, sk.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", ports[-1]))
+    with sk.socket(sk.AF_INET, sk.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", free_tcp_port()))
+    (tmp_path / "range").write_text("40000\t60999\n")
+    assert ephemeral_low(str(tmp_path / "range")) == 40000
+    assert ephemeral_low(str(tmp_path / "missing")) == 32768
